@@ -1,0 +1,195 @@
+"""Analytic model of the robot: kinematics (eq. 1) and dynamics (eqs. 2-3, 16-17).
+
+Pure numpy, no MuJoCo. The state of the analytic plant is ``x = (x, y, phi, u, w)``:
+the pose of the centre of mass Pc and the velocities ``v = (u, w)`` of P0 (forward speed
+and yaw rate). Every function broadcasts over leading dimensions, so a batch of robots is
+a stacked array: ``x`` has shape ``(..., 5)``, ``v`` and ``tau`` ``(..., 2)``.
+
+Three dynamic models (``printed``, ``physical``, ``physical_wheels``) are defined by
+:meth:`wmr_mujoco.params.RobotParams.M` and :meth:`~wmr_mujoco.params.RobotParams.coriolis_coeff`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from wmr_mujoco.params import DynamicModel, RobotParams
+
+Array = NDArray[np.float64]
+
+
+def kinematics(q: ArrayLike, v: ArrayLike, d: float) -> Array:
+    """Eq. 1: ``q' = S1(q) v`` for the pose ``q = (x, y, phi)`` of Pc, shapes ``(..., 3)``, ``(..., 2)``.
+
+    ``x' = u cos(phi) - d w sin(phi)``, ``y' = u sin(phi) + d w cos(phi)``, ``phi' = w``.
+    """
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    phi, u, w = q[..., 2], v[..., 0], v[..., 1]
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([u * c - d * w * s, u * s + d * w * c, w], axis=-1)
+
+
+def coriolis_force(v: ArrayLike, params: RobotParams, model: DynamicModel) -> Array:
+    """``C_v(q, q') v`` of eq. 2, shape ``(..., 2)``: ``m_c d [-w^2, u w]`` (zero if ``printed``)."""
+    v = np.asarray(v, dtype=float)
+    c = params.coriolis_coeff(model)
+    u, w = v[..., 0], v[..., 1]
+    return np.stack([-c * w * w, c * u * w], axis=-1)
+
+
+def acceleration(
+    v: ArrayLike,
+    tau: ArrayLike,
+    tau_d: ArrayLike,
+    params: RobotParams,
+    model: DynamicModel = "physical_wheels",
+) -> Array:
+    """Eq. 2 solved for ``v'``: ``v' = M^{-1} (B (tau + tau_d) - C(v) v)``, shape ``(..., 2)``.
+
+    With ``C = 0`` and ``tau_d = 0`` this is eq. 3, ``v' = E1 tau``.
+    """
+    M = params.M(model)
+    B = params.B()
+    force = (np.asarray(tau, dtype=float) + np.asarray(tau_d, dtype=float)) @ B.T
+    force = force - coriolis_force(v, params, model)
+    return force / np.diag(M)  # M is diagonal in every model
+
+
+def inverse_dynamics(
+    v: ArrayLike,
+    v_dot: ArrayLike,
+    params: RobotParams,
+    model: DynamicModel = "physical_wheels",
+) -> Array:
+    """Eq. 2 solved for the wheel torques: ``tau = B^{-1} (M v' + C(v) v)``, shape ``(..., 2)``."""
+    M = params.M(model)
+    generalized = np.asarray(v_dot, dtype=float) * np.diag(M) + coriolis_force(v, params, model)
+    return np.linalg.solve(params.B(), generalized[..., None])[..., 0]
+
+
+def uncertainty(
+    tau: ArrayLike,
+    tau_d: ArrayLike,
+    plant: RobotParams,
+    nominal: RobotParams,
+    model: DynamicModel = "physical_wheels",
+) -> Array:
+    """Eq. 17: ``delta = Delta E1 (tau + tau_d)`` with ``Delta E1 = E1(plant) - E1(nominal)``.
+
+    Eq. 16 then reads ``v' = E1 tau + E1 tau_d + delta`` (C = 0 in the paper's form).
+    """
+    delta_e1 = plant.E1(model) - nominal.E1(model)
+    return (np.asarray(tau, dtype=float) + np.asarray(tau_d, dtype=float)) @ delta_e1.T
+
+
+def state_derivative(
+    x: ArrayLike,
+    tau: ArrayLike,
+    tau_d: ArrayLike,
+    params: RobotParams,
+    model: DynamicModel = "physical_wheels",
+) -> Array:
+    """``x' = f(x, tau, tau_d)`` for ``x = (x, y, phi, u, w)``: eqs. 1 and 2, shape ``(..., 5)``."""
+    x = np.asarray(x, dtype=float)
+    q, v = x[..., :3], x[..., 3:]
+    return np.concatenate(
+        [kinematics(q, v, params.d), acceleration(v, tau, tau_d, params, model)], axis=-1
+    )
+
+
+def rk4_step(
+    x: ArrayLike,
+    tau: ArrayLike,
+    tau_d: ArrayLike,
+    dt: float,
+    params: RobotParams,
+    model: DynamicModel = "physical_wheels",
+) -> Array:
+    """One classic Runge-Kutta 4 step of length ``dt`` (s) with ``tau``, ``tau_d`` held (ZOH).
+
+    Holding the inputs over the step is what MuJoCo does with ``ctrl`` and ``qfrc_applied``.
+    """
+    x = np.asarray(x, dtype=float)
+    k1 = state_derivative(x, tau, tau_d, params, model)
+    k2 = state_derivative(x + 0.5 * dt * k1, tau, tau_d, params, model)
+    k3 = state_derivative(x + 0.5 * dt * k2, tau, tau_d, params, model)
+    k4 = state_derivative(x + dt * k3, tau, tau_d, params, model)
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def kinetic_energy(x: ArrayLike, params: RobotParams, model: DynamicModel) -> Array:
+    """``T = 1/2 v^T M v`` (J), shape ``(...)``. ``C`` does no work: ``v^T C(v) v = 0``."""
+    v = np.asarray(x, dtype=float)[..., 3:]
+    return 0.5 * np.sum(v * v * np.diag(params.M(model)), axis=-1)
+
+
+def input_power(v: ArrayLike, tau: ArrayLike, params: RobotParams) -> Array:
+    """Power of the wheel torques, ``v^T B tau`` (W), shape ``(...)``."""
+    return np.sum(np.asarray(v, dtype=float) * (np.asarray(tau, dtype=float) @ params.B().T), -1)
+
+
+def lateral_slip(q: ArrayLike, q_dot: ArrayLike, d: float) -> Array:
+    """Velocity of P0 across the heading (m/s), zero when the rolling constraint holds.
+
+    P0 = Pc - d (cos phi, sin phi), so its lateral velocity is
+    ``-x' sin(phi) + y' cos(phi) - d phi'``.
+    """
+    q = np.asarray(q, dtype=float)
+    q_dot = np.asarray(q_dot, dtype=float)
+    phi = q[..., 2]
+    return -q_dot[..., 0] * np.sin(phi) + q_dot[..., 1] * np.cos(phi) - d * q_dot[..., 2]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Result of :func:`simulate`.
+
+    Attributes:
+        time: ``(n + 1,)`` sample times (s).
+        states: ``(n + 1, 5)`` states ``(x, y, phi, u, w)``.
+        torques: ``(n, 2)`` wheel torques held over each step (N m).
+        disturbances: ``(n, 2)`` disturbance torques held over each step (N m).
+    """
+
+    time: Array
+    states: Array
+    torques: Array
+    disturbances: Array
+
+
+TorqueFn = Callable[[float, Array], ArrayLike]
+DisturbanceFn = Callable[[float], ArrayLike]
+
+
+def simulate(
+    x0: ArrayLike,
+    torque: TorqueFn,
+    dt: float,
+    n_steps: int,
+    params: RobotParams,
+    model: DynamicModel = "physical_wheels",
+    *,
+    disturbance: DisturbanceFn | None = None,
+) -> Trajectory:
+    """Integrate the analytic plant for ``n_steps`` fixed RK4 steps of ``dt`` seconds.
+
+    ``torque(t, x)`` and ``disturbance(t)`` are sampled at the start of each step and held.
+    """
+    x = np.asarray(x0, dtype=float).copy()
+    states = np.empty((n_steps + 1, 5))
+    taus = np.empty((n_steps, 2))
+    dists = np.zeros((n_steps, 2))
+    states[0] = x
+    for k in range(n_steps):
+        t = k * dt
+        taus[k] = torque(t, x)
+        if disturbance is not None:
+            dists[k] = disturbance(t)
+        x = rk4_step(x, taus[k], dists[k], dt, params, model)
+        states[k + 1] = x
+    return Trajectory(np.arange(n_steps + 1) * dt, states, taus, dists)

@@ -11,6 +11,7 @@ Three dynamic models (``printed``, ``physical``, ``physical_wheels``) are define
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -193,3 +194,69 @@ def simulate(
         x = rk4_step(x, taus[k], dists[k], dt, params, model)
         states[k + 1] = x
     return Trajectory(np.arange(n_steps + 1) * dt, states, taus, dists)
+
+
+class ScalarModel:
+    """Eq. 2 for one robot on plain floats: the per-step path of controllers and plants.
+
+    The same equation as :func:`acceleration` and :func:`inverse_dynamics`, specialised to
+    one robot so that a control step does not pay numpy's per-call overhead on 2-vectors
+    (a test checks the two forms agree). ``M`` is diagonal in every model and
+    ``B^{-1} = (r/2) [[1, 1/b], [1, -1/b]]``.
+
+    Args:
+        params: the parameters the model believes (a plant's true ones, or a controller's
+            nominal ones).
+        model: which of the three dynamic models.
+    """
+
+    __slots__ = ("b", "c", "m11", "m22", "model", "params", "r")
+
+    def __init__(self, params: RobotParams, model: DynamicModel = "physical_wheels") -> None:
+        M = params.M(model)
+        self.params = params
+        self.model: DynamicModel = model
+        self.m11 = float(M[0, 0])
+        self.m22 = float(M[1, 1])
+        self.c = params.coriolis_coeff(model)
+        self.b = params.b
+        self.r = params.r
+
+    def acceleration(
+        self, u: float, w: float, tau_r: float, tau_l: float
+    ) -> tuple[float, float]:
+        """``v' = M^{-1} (B tau - C(v) v)`` for total wheel torques ``tau`` (N m)."""
+        f = (tau_r + tau_l) / self.r + self.c * w * w
+        n = self.b * (tau_r - tau_l) / self.r - self.c * u * w
+        return f / self.m11, n / self.m22
+
+    def torque(self, u: float, w: float, du: float, dw: float) -> tuple[float, float]:
+        """``tau = B^{-1} (M v' + C(v) v)``: the wheel torques giving acceleration ``v'``."""
+        f = self.m11 * du - self.c * w * w
+        n = self.m22 * dw + self.c * u * w
+        h = 0.5 * self.r
+        return h * (f + n / self.b), h * (f - n / self.b)
+
+    def torque_of_acceleration(self, du: float, dw: float) -> tuple[float, float]:
+        """``E1^{-1} a = B^{-1} M a`` (eq. 3 inverted, no Coriolis term), N m."""
+        h = 0.5 * self.r
+        f, n = self.m11 * du, self.m22 * dw
+        return h * (f + n / self.b), h * (f - n / self.b)
+
+    def derivative(
+        self, phi: float, u: float, w: float, tau_r: float, tau_l: float
+    ) -> tuple[float, float, float, float, float]:
+        """``x' = (x', y', phi', u', w')``: eq. 1 (scalar form of :func:`kinematics`) and eq. 2."""
+        d = self.params.d
+        c, s = math.cos(phi), math.sin(phi)
+        du, dw = self.acceleration(u, w, tau_r, tau_l)
+        return u * c - d * w * s, u * s + d * w * c, w, du, dw
+
+    def e1(self, tau_r: float, tau_l: float) -> tuple[float, float]:
+        """``E1 tau = M^{-1} B tau`` of eq. 3 (m/s^2, rad/s^2)."""
+        return (tau_r + tau_l) / (self.r * self.m11), self.b * (tau_r - tau_l) / (self.r * self.m22)
+
+    def e1_transpose(self, s1: float, s2: float) -> tuple[float, float]:
+        """``E1^T s = B^T M^{-1} s`` (used by eq. 23)."""
+        a, b = s1 / self.m11, self.b * s2 / self.m22
+        return (a + b) / self.r, (a - b) / self.r

@@ -1,0 +1,449 @@
+"""The simulation runner: one step loop for the MuJoCo plant and the analytic plant.
+
+The loop is a plain sequence of hooks (STYLE.md, dm_control): every control period
+
+1. read the plant's true state, pass it through the sensor (noise, delay);
+2. sample the reference and call the controller (it never sees ``MjData``);
+3. hold the torques for the period's physics steps, with ``tau_d`` updated every physics
+   step and injected as applied joint torques;
+4. record the step (result arrays and recorders) and check for divergence.
+
+A control period that is not a whole number of physics steps is an error, not a rounding.
+Divergence (a non-finite value, a MuJoCo warning, a tracking error beyond a bound) stops
+the run with a reason instead of raising.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wmr_mujoco.controllers import Controller
+from wmr_mujoco.disturbances import Disturbance
+from wmr_mujoco.dynamics import ScalarModel
+from wmr_mujoco.kinematic import wrap_angle
+from wmr_mujoco.params import DynamicModel, RobotParams
+from wmr_mujoco.reference import Reference
+from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_SHAPES, StepSignals
+
+Array = NDArray[np.float64]
+Pair = tuple[float, float]
+Triple = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """True state of a plant: pose of Pc, ``(u, w)`` of P0, wheels, lateral slip of P0."""
+
+    pose: Triple
+    v: Pair
+    wheel_angle: Pair
+    wheel_speed: Pair
+    slip: float
+
+
+class Plant(Protocol):
+    """What the runner needs of a plant."""
+
+    timestep: float
+
+    def reset(self, pose: Triple, v: Pair) -> None: ...
+    def state(self) -> PlantState: ...
+    def step(self, tau: Pair, tau_d: Pair) -> None: ...
+    def problem(self) -> str | None: ...
+
+
+class MujocoPlant:
+    """The MuJoCo robot, through :class:`wmr_mujoco.robot.Robot` (the only code indexing MjData)."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        self.timestep = float(robot.timestep)
+
+    def reset(self, pose: Triple, v: Pair) -> None:
+        self.robot.reset(pose, v)
+
+    def state(self) -> PlantState:
+        r = self.robot
+        p = r.pose()
+        v = r.velocity()
+        wa = r.wheel_angles()
+        ws = r.wheel_speeds()
+        return PlantState(
+            (float(p[0]), float(p[1]), float(p[2])),
+            (float(v[0]), float(v[1])),
+            (float(wa[0]), float(wa[1])),
+            (float(ws[0]), float(ws[1])),
+            float(r.lateral_slip()),
+        )
+
+    def step(self, tau: Pair, tau_d: Pair) -> None:
+        self.robot.set_torques(tau)
+        self.robot.set_disturbance(tau_d)
+        self.robot.step(1)
+
+    def problem(self) -> str | None:
+        warnings = self.robot.warnings()
+        if warnings:
+            return "MuJoCo warning: " + ", ".join(f"{k} (x{v})" for k, v in warnings.items())
+        return None
+
+
+class AnalyticPlant:
+    """The analytic model (eqs. 1-2) integrated with fixed-step RK4, inputs held per step."""
+
+    def __init__(
+        self, params: RobotParams, model: DynamicModel = "physical_wheels", *, timestep: float
+    ) -> None:
+        self.params = params
+        self.model = ScalarModel(params, model)
+        self.timestep = float(timestep)
+        self.x = [0.0] * 5
+        self.wheel = [0.0, 0.0]
+
+    def reset(self, pose: Triple, v: Pair) -> None:
+        self.x = [*pose, *v]
+        self.wheel = [0.0, 0.0]
+
+    def state(self) -> PlantState:
+        x, y, phi, u, w = self.x
+        b, r = self.params.b, self.params.r
+        return PlantState(
+            (x, y, phi),
+            (u, w),
+            (self.wheel[0], self.wheel[1]),
+            ((u + b * w) / r, (u - b * w) / r),
+            0.0,
+        )
+
+    def step(self, tau: Pair, tau_d: Pair) -> None:
+        h = self.timestep
+        tr, tl = tau[0] + tau_d[0], tau[1] + tau_d[1]
+        f = self.model.derivative
+        x0 = self.x
+        k1 = f(x0[2], x0[3], x0[4], tr, tl)
+        x1 = [x0[i] + 0.5 * h * k1[i] for i in range(5)]
+        k2 = f(x1[2], x1[3], x1[4], tr, tl)
+        x2 = [x0[i] + 0.5 * h * k2[i] for i in range(5)]
+        k3 = f(x2[2], x2[3], x2[4], tr, tl)
+        x3 = [x0[i] + h * k3[i] for i in range(5)]
+        k4 = f(x3[2], x3[3], x3[4], tr, tl)
+        self.x = [x0[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(5)]
+        # Wheel angles for display only: rolling without slip.
+        u, w = 0.5 * (x0[3] + self.x[3]), 0.5 * (x0[4] + self.x[4])
+        b, r = self.params.b, self.params.r
+        self.wheel[0] += h * (u + b * w) / r
+        self.wheel[1] += h * (u - b * w) / r
+
+    def problem(self) -> str | None:
+        return None
+
+
+@dataclass(frozen=True)
+class SensorOptions:
+    """Measurement model. Noise is white Gaussian, seeded; delay is in seconds.
+
+    Attributes:
+        pose_noise: standard deviation of the measured ``(x, y, phi)`` (m, m, rad).
+        velocity_noise: standard deviation of the measured ``(u, w)`` (m/s, rad/s).
+        delay: measurement delay (s), a whole number of control periods.
+    """
+
+    pose_noise: Triple = (0.0, 0.0, 0.0)
+    velocity_noise: Pair = (0.0, 0.0)
+    delay: float = 0.0
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Options of one run.
+
+    Attributes:
+        duration: simulated time (s).
+        dt: physics step (s).
+        control_dt: control period (s), a whole number of physics steps.
+        pose0: initial pose of Pc ``(x, y, phi)``; NOTES.md proposes ``(0, 0, 0)``.
+        v0: initial ``(u, w)``.
+        max_position_error: divergence bound on the distance to the reference (m).
+        max_torque: divergence bound on ``|tau|`` (N m).
+        seed: seed of the sensor noise (and of anything else random in the run).
+        sensor: measurement model.
+    """
+
+    duration: float = 60.0
+    dt: float = 1e-3
+    control_dt: float = 1e-3
+    pose0: Triple = (0.0, 0.0, 0.0)
+    v0: Pair = (0.0, 0.0)
+    max_position_error: float = 5.0
+    max_torque: float = 1.0e4
+    seed: int = 0
+    sensor: SensorOptions = field(default_factory=SensorOptions)
+
+    def substeps(self) -> int:
+        """Physics steps per control period; ``ValueError`` unless a whole number."""
+        return whole_multiple(self.control_dt, self.dt, "sim.control_dt", "sim.dt")
+
+    def n_steps(self) -> int:
+        """Number of control periods in ``duration``."""
+        return whole_multiple(self.duration, self.control_dt, "sim.duration", "sim.control_dt")
+
+
+def whole_multiple(value: float, unit: float, name: str, unit_name: str) -> int:
+    """``value / unit`` when it is a whole number (to 1e-9 relative), else ``ValueError``."""
+    if not (unit > 0 and math.isfinite(unit)):
+        raise ValueError(f"{unit_name} must be a positive number, got {unit!r}")
+    n = round(value / unit)
+    if n < 1 or abs(n * unit - value) > 1e-9 * max(abs(value), unit):
+        raise ValueError(
+            f"{name} = {value!r} must be a whole, positive multiple of {unit_name} = {unit!r}"
+        )
+    return int(n)
+
+
+class Recorder(Protocol):
+    def record(self, sig: StepSignals) -> None: ...
+
+
+@dataclass
+class SimResult:
+    """Every signal of a run as arrays, time axis first (see :mod:`wmr_mujoco.signals`).
+
+    Signals are attributes: ``result.t`` ``(n,)``, ``result.pose`` ``(n, 3)``, ``result.tau``
+    ``(n, 2)``, ... ``n`` is the number of control steps completed (fewer than planned if
+    the run diverged or was interrupted).
+    """
+
+    signals: dict[str, Array]
+    diverged: bool
+    divergence_reason: str | None
+    interrupted: bool
+    wall_time_s: float
+    options: SimOptions
+    plant: str
+
+    def __getattr__(self, name: str) -> Array:
+        signals = self.__dict__.get("signals", {})
+        if name in signals:
+            return signals[name]  # type: ignore[no-any-return]
+        raise AttributeError(name)
+
+    def __len__(self) -> int:
+        return len(self.signals["t"])
+
+    def summary(self) -> dict[str, Any]:
+        """The summary metrics of DESIGN.md (non-finite values become ``None``)."""
+        return summarize(self)
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    reference: Reference,
+    disturbance: Disturbance,
+    options: SimOptions,
+    *,
+    recorders: Sequence[Recorder] = (),
+    progress: bool | None = False,
+    plant_name: str = "mujoco",
+    on_step: Callable[[int], None] | None = None,
+) -> SimResult:
+    """Run one closed-loop simulation and return every signal.
+
+    Args:
+        plant: :class:`MujocoPlant` or :class:`AnalyticPlant` (or anything like them).
+        controller: a :class:`~wmr_mujoco.controllers.Controller`; it is reset first.
+        reference: the reference robot.
+        disturbance: ``tau_d(t)``, applied every physics step.
+        options: durations, steps, initial state, bounds, sensor.
+        recorders: objects whose ``record(StepSignals)`` is called every control step.
+        progress: show a tqdm progress bar (``None``: only on a terminal).
+    """
+    if abs(plant.timestep - options.dt) > 1e-12:
+        raise ValueError(f"sim.dt = {options.dt} differs from the plant's timestep {plant.timestep}")
+    substeps = options.substeps()
+    n_steps = options.n_steps()
+    control_dt = options.control_dt
+    dt = options.dt
+    delay_steps = (
+        whole_multiple(options.sensor.delay, control_dt, "sim.sensor.delay", "sim.control_dt")
+        if options.sensor.delay > 0
+        else 0
+    )
+    rng = np.random.default_rng(options.seed)
+    pose_noise = options.sensor.pose_noise
+    vel_noise = options.sensor.velocity_noise
+    noisy = any(pose_noise) or any(vel_noise)
+    history: deque[tuple[Triple, Pair]] = deque(maxlen=delay_steps + 1)
+
+    buf = {name: np.full((n_steps, *SIGNAL_SHAPES[name]), np.nan) for name in SIGNAL_NAMES}
+    plant.reset(options.pose0, options.v0)
+    controller.reset(control_dt)
+
+    bar = None
+    if progress is not False:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", disable=None if progress is None else False,
+                   desc=f"{plant_name}", leave=False)
+    update_every = max(1, n_steps // 200)
+
+    diverged = False
+    reason: str | None = None
+    interrupted = False
+    k = 0
+    wall0 = _time.perf_counter()
+    try:
+        for k in range(n_steps):
+            t = k * control_dt
+            st = plant.state()
+            pose_m, v_m = st.pose, st.v
+            if noisy:
+                nz = rng.standard_normal(5)
+                pose_m = (
+                    pose_m[0] + pose_noise[0] * nz[0],
+                    pose_m[1] + pose_noise[1] * nz[1],
+                    pose_m[2] + pose_noise[2] * nz[2],
+                )
+                v_m = (v_m[0] + vel_noise[0] * nz[3], v_m[1] + vel_noise[1] * nz[4])
+            if delay_steps:
+                history.append((pose_m, v_m))
+                pose_m, v_m = history[0]
+            ref = reference.sample(t)
+            out = controller.compute(t, pose_m, v_m, ref)
+            tau = out.tau
+            tau_d = disturbance(t)
+            _store(buf, k, t, st, pose_m, v_m, ref, out, tau_d)
+            if recorders:
+                sig = StepSignals(**{name: buf[name][k] for name in SIGNAL_NAMES})
+                sig.t = t
+                for rec in recorders:
+                    rec.record(sig)
+            reason = _check(st, ref, tau, options)
+            if reason is None:
+                for i in range(substeps):
+                    plant.step(tau, tau_d if i == 0 else disturbance(t + i * dt))
+                reason = plant.problem()
+            if reason is not None:
+                diverged = True
+                k += 1
+                break
+            if bar is not None and k % update_every == 0:
+                bar.update(update_every)
+            if on_step is not None:
+                on_step(k)
+        else:
+            k = n_steps
+    except KeyboardInterrupt:
+        interrupted = True
+        reason = "interrupted"
+        # Keep only fully recorded steps.
+        k = int(np.sum(np.isfinite(buf["t"])))
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = _time.perf_counter() - wall0
+    signals = {name: arr[:k] for name, arr in buf.items()}
+    return SimResult(signals, diverged, reason, interrupted, wall, options, plant_name)
+
+
+def _store(
+    buf: dict[str, Array],
+    k: int,
+    t: float,
+    st: PlantState,
+    pose_m: Triple,
+    v_m: Pair,
+    ref: Any,
+    out: Any,
+    tau_d: Pair,
+) -> None:
+    buf["t"][k] = t
+    buf["pose"][k] = st.pose
+    buf["v"][k] = st.v
+    buf["pose_meas"][k] = pose_m
+    buf["v_meas"][k] = v_m
+    buf["wheel_angle"][k] = st.wheel_angle
+    buf["wheel_speed"][k] = st.wheel_speed
+    buf["slip"][k] = st.slip
+    buf["q_r"][k] = ref.q
+    buf["v_r"][k] = ref.v
+    buf["e"][k] = out.e
+    buf["v_star"][k] = out.v_star
+    buf["v_star_dot"][k] = out.v_star_dot
+    buf["d_hat"][k] = out.d_hat
+    buf["s"][k] = out.s
+    buf["tau"][k] = out.tau
+    buf["tau_eq"][k] = out.tau_eq
+    buf["tau_fb"][k] = out.tau_fb
+    buf["tau_comp"][k] = out.tau_comp
+    buf["tau_d"][k] = tau_d
+    buf["tau_d_hat"][k] = out.tau_d_hat
+
+
+def _check(st: PlantState, ref: Any, tau: Pair, options: SimOptions) -> str | None:
+    values = (*st.pose, *st.v, *tau)
+    if not all(math.isfinite(x) for x in values):
+        return "non-finite state or torque"
+    err = math.hypot(st.pose[0] - float(ref.q[0]), st.pose[1] - float(ref.q[1]))
+    if err > options.max_position_error:
+        return f"position error {err:.3g} m exceeds sim.max_position_error = {options.max_position_error} m"
+    if max(abs(tau[0]), abs(tau[1])) > options.max_torque:
+        return f"torque {max(abs(tau[0]), abs(tau[1])):.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
+    return None
+
+
+def _rms(x: Array, axis: int = 0) -> Array:
+    return np.sqrt(np.mean(np.square(x), axis=axis)) if len(x) else np.full(x.shape[1:], np.nan)
+
+
+def _finite_or_none(x: Any) -> Any:
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_none(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
+def summarize(result: SimResult) -> dict[str, Any]:
+    """Summary metrics (DESIGN.md "Run outputs"); "last10s" is the final 10 s simulated."""
+    t = result.t
+    n = len(t)
+    t_end = result.options.duration if not (result.diverged or result.interrupted) else (
+        float(t[-1]) + result.options.control_dt if n else 0.0
+    )
+    last = t >= t_end - 10.0 - 1e-9
+    pos_err = np.hypot(*(result.pose[:, :2] - result.q_r[:, :2]).T) if n else np.empty(0)
+    head_err = np.array([wrap_angle(a) for a in (result.q_r[:, 2] - result.pose[:, 2])])
+    vel_err = result.v_star - result.v
+    dhat_err = result.tau_d - result.tau_d_hat
+    tau = result.tau
+    chatter = np.mean(np.abs(np.diff(tau, axis=0)), axis=0) if n > 1 else np.full(2, np.nan)
+    sim_time = n * result.options.control_dt
+    summary = {
+        "plant": result.plant,
+        "duration_s": sim_time,
+        "diverged": result.diverged,
+        "divergence_reason": result.divergence_reason if result.diverged else None,
+        "interrupted": result.interrupted,
+        "position_error_rms_m": float(_rms(pos_err)) if n else math.nan,
+        "position_error_rms_last10s_m": float(_rms(pos_err[last])) if n else math.nan,
+        "heading_error_rms_last10s_rad": float(_rms(head_err[last])) if n else math.nan,
+        "velocity_error_rms": dict(zip(("u", "w"), _rms(vel_err).tolist(), strict=True)),
+        "tau_d_hat_error_rms_last10s_Nm": _rms(dhat_err[last]).tolist(),
+        "d_hat_final_m": float(result.d_hat[-1]) if n else math.nan,
+        "torque_peak_Nm": np.max(np.abs(tau), axis=0).tolist() if n else [math.nan] * 2,
+        "chattering_index": chatter.tolist(),
+        "wall_time_s": result.wall_time_s,
+        "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else math.nan,
+    }
+    return dict(_finite_or_none(summary))

@@ -207,6 +207,12 @@ def build_mjcf(
     """
     _check_options(caster, wheel, timestep)
     p = params
+    if p.I_w > 2.0 * p.I_m * (1.0 + 1e-12):
+        # Triangle inequality of a rigid body's principal inertias (MuJoCo enforces it).
+        raise ValueError(
+            f"RobotParams.I_w = {p.I_w} must be <= 2 I_m = {2.0 * p.I_m}: a rigid wheel's spin "
+            "inertia cannot exceed the sum of its two diametral inertias"
+        )
     c = contact
     root = mjcf.RootElement(model=f"wmr_{caster}_{wheel}")
     root.compiler.angle = "radian"

@@ -1,0 +1,364 @@
+"""The MJCF builder: geometry and inertia from RobotParams, names, exports, sanity runs."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from wmr_mujoco import model as wm
+from wmr_mujoco.model import CASTERS, WHEELS, build_model, mass_properties, to_xml, write_model
+from wmr_mujoco.params import RobotParams
+from wmr_mujoco.robot import Robot
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = RobotParams()
+# Distinct, non-default values so that a formula mixing two fields up fails.
+ODD = RobotParams(b=0.6, r=0.11, d=0.25, m_c=23.0, m_w=1.7, I_c=9.5, I_w=0.013, I_m=0.0071)
+
+
+def _body_inertia_in_body_frame(m: mujoco.MjModel, body: str) -> np.ndarray:
+    """3x3 inertia of ``body`` about its CoM, in the body frame (undoing body_iquat)."""
+    b = m.body(body)
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, b.iquat)
+    rot = rot.reshape(3, 3)
+    return rot @ np.diag(b.inertia) @ rot.T
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+@pytest.mark.parametrize("d", [0.0, 0.3])
+def test_mass_properties_exact(caster: str, d: float) -> None:
+    """Whole robot: m and I of eq. 2 (I about the vertical through P0) to 1e-9."""
+    for p in (PAPER.replace(d=d), ODD.replace(d=d)):
+        total, yaw = mass_properties(build_model(p, caster=caster))  # type: ignore[arg-type]
+        assert abs(total - p.m) / p.m < 1e-9
+        assert abs(yaw - p.I) / p.I < 1e-9
+
+
+def test_mass_properties_detects_a_wrong_inertia() -> None:
+    """mass_properties reads the compiled model: it sees I_c changed in the XML."""
+    xml = to_xml(PAPER).replace('diaginertia="15.625 15.625 15.625"', 'diaginertia="15 15 15"')
+    _, yaw = mass_properties(mujoco.MjModel.from_xml_string(xml))
+    assert yaw == pytest.approx(PAPER.I - 0.625, rel=1e-12)
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+def test_swivel_caster_parts_keep_chassis_totals(caster: str) -> None:
+    """Chassis + caster parts: mass m_c, CoM at Pc, yaw inertia I_c about Pc at qpos0."""
+    m = build_model(ODD, caster=caster)  # type: ignore[arg-type]
+    data = mujoco.MjData(m)
+    mujoco.mj_forward(m, data)
+    wheels = {m.body("wheel_right").id, m.body("wheel_left").id, 0}
+    ids = [i for i in range(m.nbody) if i not in wheels]
+    if caster == "swivel":
+        assert len(ids) == 5  # chassis + 2 x (fork, wheel)
+    mass = sum(m.body_mass[i] for i in ids)
+    com = sum(m.body_mass[i] * data.xipos[i] for i in ids) / mass
+    pc = data.site("Pc").xpos
+    yaw = 0.0
+    for i in ids:
+        rot = data.ximat[i].reshape(3, 3)
+        arm = data.xipos[i][:2] - pc[:2]
+        yaw += (rot @ np.diag(m.body_inertia[i]) @ rot.T)[2, 2] + m.body_mass[i] * arm @ arm
+    assert mass == pytest.approx(ODD.m_c, rel=1e-12)
+    np.testing.assert_allclose(com, pc, atol=1e-12)
+    assert yaw == pytest.approx(ODD.I_c, rel=1e-12)
+
+
+# -- one test per parameter: changing it changes the compiled model as the formulas say --
+
+
+def _pair(field: str, factor: float = 1.3) -> tuple[mujoco.MjModel, mujoco.MjModel, RobotParams]:
+    changed = ODD.replace(**{field: getattr(ODD, field) * factor})
+    return build_model(ODD), build_model(changed), changed
+
+
+def _assert_eq2(m: mujoco.MjModel, p: RobotParams) -> None:
+    total, yaw = mass_properties(m)
+    assert total == pytest.approx(p.m, rel=1e-9)
+    assert yaw == pytest.approx(p.I, rel=1e-9)
+
+
+def test_param_b() -> None:
+    m0, m1, p = _pair("b")
+    for m, b in ((m0, ODD.b), (m1, p.b)):
+        np.testing.assert_allclose(m.body("wheel_right").pos, (0, -b, 0), atol=1e-15)
+        np.testing.assert_allclose(m.body("wheel_left").pos, (0, b, 0), atol=1e-15)
+    _assert_eq2(m1, p)
+
+
+def test_param_r() -> None:
+    m0, m1, p = _pair("r")
+    for m, r in ((m0, ODD.r), (m1, p.r)):
+        assert m.body("chassis").pos[2] == pytest.approx(r, rel=1e-15)  # axle at height r
+        for side in ("right", "left"):
+            assert m.geom(f"wheel_{side}_collision").size[0] == pytest.approx(r, rel=1e-15)
+            assert m.geom(f"wheel_{side}_visual").size[0] == pytest.approx(r, rel=1e-15)
+    _assert_eq2(m1, p)  # r does not enter eq. 2
+
+
+def test_param_d() -> None:
+    m0, m1, p = _pair("d")
+    for m, d in ((m0, ODD.d), (m1, p.d)):
+        np.testing.assert_allclose(m.site("Pc").pos, (d, 0, 0), atol=1e-15)
+        np.testing.assert_allclose(m.site("P0").pos, (0, 0, 0), atol=0)
+        np.testing.assert_allclose(m.body("chassis").ipos, (d, 0, 0), atol=1e-15)
+    _assert_eq2(m1, p)
+
+
+def test_param_m_c() -> None:
+    m0, m1, p = _pair("m_c")
+    assert m0.body("chassis").mass[0] == pytest.approx(ODD.m_c, rel=1e-15)
+    assert m1.body("chassis").mass[0] == pytest.approx(p.m_c, rel=1e-15)
+    assert m1.body("wheel_left").mass[0] == pytest.approx(ODD.m_w, rel=1e-15)
+    _assert_eq2(m1, p)
+
+
+def test_param_m_w() -> None:
+    m0, m1, p = _pair("m_w")
+    for m, m_w in ((m0, ODD.m_w), (m1, p.m_w)):
+        for side in ("right", "left"):
+            assert m.body(f"wheel_{side}").mass[0] == pytest.approx(m_w, rel=1e-15)
+    assert m1.body("chassis").mass[0] == pytest.approx(ODD.m_c, rel=1e-15)
+    _assert_eq2(m1, p)
+
+
+def test_param_I_c() -> None:
+    m0, m1, p = _pair("I_c")
+    for m, I_c in ((m0, ODD.I_c), (m1, p.I_c)):
+        assert _body_inertia_in_body_frame(m, "chassis")[2, 2] == pytest.approx(I_c, rel=1e-12)
+    _assert_eq2(m1, p)
+
+
+def test_param_I_w() -> None:
+    """Spin inertia about the hinge axis (body y); at most 2 I_m (a rigid wheel)."""
+    m0, m1, p = _pair("I_w", 0.7)
+    for m, I_w in ((m0, ODD.I_w), (m1, p.I_w)):
+        for side in ("right", "left"):
+            inertia = _body_inertia_in_body_frame(m, f"wheel_{side}")
+            assert inertia[1, 1] == pytest.approx(I_w, rel=1e-12)
+            assert inertia[0, 0] == pytest.approx(ODD.I_m, rel=1e-12)
+    _assert_eq2(m1, p)  # I_w does not enter eq. 2 (only physical_wheels' M)
+
+
+def test_wheel_spin_inertia_bounded_by_rigid_body() -> None:
+    build_model(PAPER.replace(I_w=2 * PAPER.I_m))  # a thin disc: the limit, allowed
+    with pytest.raises(ValueError, match=r"RobotParams\.I_w = 0\.0051 must be <= 2 I_m"):
+        build_model(PAPER.replace(I_w=0.0051))
+
+
+def test_param_I_m() -> None:
+    """Diametral inertia: about body x and z (the yaw axis)."""
+    m0, m1, p = _pair("I_m")
+    for m, I_m in ((m0, ODD.I_m), (m1, p.I_m)):
+        for side in ("right", "left"):
+            inertia = _body_inertia_in_body_frame(m, f"wheel_{side}")
+            assert inertia[0, 0] == pytest.approx(I_m, rel=1e-12)
+            assert inertia[2, 2] == pytest.approx(I_m, rel=1e-12)
+            assert inertia[1, 1] == pytest.approx(ODD.I_w, rel=1e-12)
+    _assert_eq2(m1, p)
+
+
+# -- structure ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("caster", "nq", "nv"), [("ball", 9, 8), ("swivel", 13, 12)])
+@pytest.mark.parametrize("wheel", WHEELS)
+def test_dimensions_pinned(caster: str, wheel: str, nq: int, nv: int) -> None:
+    """ball: free joint + 2 wheel hinges; swivel: + 2 x (swivel hinge, caster wheel hinge)."""
+    m = build_model(caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    assert (m.nq, m.nv, m.nu) == (nq, nv, 2)
+    assert m.joint("root").type[0] == mujoco.mjtJoint.mjJNT_FREE
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+@pytest.mark.parametrize("ground", [True, False])
+def test_every_element_named(caster: str, ground: bool) -> None:
+    m = build_model(caster=caster, ground=ground)  # type: ignore[arg-type]
+    kinds = [
+        (mujoco.mjtObj.mjOBJ_BODY, m.nbody),
+        (mujoco.mjtObj.mjOBJ_JOINT, m.njnt),
+        (mujoco.mjtObj.mjOBJ_GEOM, m.ngeom),
+        (mujoco.mjtObj.mjOBJ_SITE, m.nsite),
+        (mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu),
+        (mujoco.mjtObj.mjOBJ_LIGHT, m.nlight),
+    ]
+    for obj, count in kinds:
+        names = [mujoco.mj_id2name(m, obj, i) for i in range(count)]
+        assert all(names), (obj, names)
+        assert len(set(names)) == len(names)
+    assert (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0) == ground
+
+
+def test_joints_actuators_and_sites() -> None:
+    m = build_model(PAPER)
+    for side in ("right", "left"):
+        j = m.joint(f"wheel_{side}")
+        assert j.type[0] == mujoco.mjtJoint.mjJNT_HINGE
+        np.testing.assert_array_equal(j.axis, (0, 1, 0))
+        # the analytic model has none of these
+        assert m.dof_damping[j.dofadr[0]] == 0
+        assert m.dof_armature[j.dofadr[0]] == 0
+        assert m.dof_frictionloss[j.dofadr[0]] == 0
+    assert [m.actuator(i).name for i in range(m.nu)] == ["motor_right", "motor_left"]
+    for i, side in enumerate(("right", "left")):
+        a = m.actuator(i)
+        assert a.trnid[0] == m.joint(f"wheel_{side}").id
+        assert a.gear[0] == 1.0
+        assert a.ctrllimited[0] == 0
+    assert m.opt.timestep == 1e-3
+
+
+@pytest.mark.parametrize("wheel", WHEELS)
+def test_wheel_collision_geometry(wheel: str) -> None:
+    m = build_model(PAPER, wheel=wheel)  # type: ignore[arg-type]
+    for side in ("right", "left"):
+        g = m.geom(f"wheel_{side}_collision")
+        v = m.geom(f"wheel_{side}_visual")
+        assert (v.contype[0], v.conaffinity[0]) == (0, 0)
+        assert g.conaffinity[0] == 1
+        assert g.condim[0] == 3
+        if wheel == "ideal":
+            assert g.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
+            assert g.size[0] == PAPER.r
+        else:
+            assert g.type[0] == mujoco.mjtGeom.mjGEOM_CYLINDER
+            np.testing.assert_allclose(g.size[:2], (PAPER.r, 0.02))
+
+
+def test_ball_caster_is_frictionless_and_wins_over_the_floor() -> None:
+    m = build_model(PAPER)
+    floor = m.geom("floor")
+    for name in ("caster_front", "caster_rear"):
+        g = m.geom(name)
+        assert g.condim[0] == 1
+        assert g.priority[0] > floor.priority[0]
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+@pytest.mark.parametrize("wheel", WHEELS)
+@pytest.mark.parametrize("d", [0.0, 0.3])
+def test_level_at_rest_with_all_contacts_on_the_ground(caster: str, wheel: str, d: float) -> None:
+    m = build_model(PAPER.replace(d=d), caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    robot = Robot(m, d=d)
+    robot.reset()
+    # At qpos0 every contact is at z = 0 and the chassis is level.
+    assert robot.data.ncon >= 4
+    np.testing.assert_allclose(robot.data.contact.pos[:, 2], 0.0, atol=1e-9)
+    robot.step(500)
+    data = robot.data
+    mujoco.mj_forward(m, data)
+    # Settled: the loaded contacts sink by the soft-contact penetration. MuJoCo scales
+    # contact softness with the (approximate) mass of the bodies in contact, so the light
+    # swivel caster wheel sinks more (measured 0.12 mm, chassis pitch 1.6e-4 rad) than the
+    # heavy chassis' ball caster or the wheels (a few microns).
+    sag = 1e-5 if caster == "ball" else 2e-4
+    touching = {m.geom(c.geom[1]).name for c in data.contact}
+    # Both wheels and the front caster (Pc is between them) carry the robot. Four supports
+    # on rigid ground are one too many: with d > 0 the rear caster may hover by the sag.
+    assert {"wheel_right_collision", "wheel_left_collision"} <= touching
+    assert touching & {"caster_front", "caster_front_wheel"}
+    np.testing.assert_allclose(data.contact.pos[:, 2], 0.0, atol=sag)
+    rear = "caster_rear" if caster == "ball" else "caster_rear_wheel"
+    assert data.geom(rear).xpos[2] - m.geom(rear).size[0] < sag
+    np.testing.assert_allclose(data.qpos[3:7], (1, 0, 0, 0), atol=sag / 2)  # level
+    np.testing.assert_allclose(robot.pose(), (0, 0, 0), atol=1e-6)  # Pc stays put
+    if caster == "ball":
+        dims = {int(c.dim) for c in data.contact if m.geom(c.geom[1]).name.startswith("caster")}
+        assert dims == {1}  # the caster's frictionless condim won over the floor's 3
+
+
+def test_contact_settings_scale_with_timestep() -> None:
+    m = build_model(timestep=5e-4)
+    assert m.opt.timestep == 5e-4
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    np.testing.assert_allclose(m.geom("wheel_left_collision").solref, (1e-3, 1.0))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"caster": "omni"}, "caster must be one of"),
+        ({"wheel": "mecanum"}, "wheel must be one of"),
+        ({"timestep": 0.0}, "timestep must be"),
+        ({"timestep": math.nan}, "timestep must be"),
+    ],
+)
+def test_bad_options_rejected(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        wm.build_mjcf(**kwargs)  # type: ignore[arg-type]
+
+
+def test_swivel_rejects_a_chassis_lighter_than_its_casters() -> None:
+    with pytest.raises(ValueError, match="m_c"):
+        build_model(PAPER.replace(m_c=0.3), caster="swivel")
+    build_model(PAPER.replace(m_c=0.3), caster="ball")  # nothing to subtract
+
+
+# -- exported files ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("name", "ground"), [("wmr.xml", False), ("scene.xml", True)])
+def test_models_on_disk_are_up_to_date(name: str, ground: bool) -> None:
+    path = ROOT / "models" / name
+    assert path.exists(), "models/ is missing files: run scripts/export_models.py"
+    assert path.read_text(encoding="utf-8") == to_xml(PAPER, ground=ground), (
+        f"models/{name} differs from what wmr_mujoco.model builds now: run scripts/export_models.py"
+    )
+
+
+@pytest.mark.parametrize("name", ["wmr.xml", "scene.xml"])
+def test_exported_files_load_with_plain_mujoco(name: str) -> None:
+    m = mujoco.MjModel.from_xml_path(str(ROOT / "models" / name))
+    assert mass_properties(m) == pytest.approx((PAPER.m, PAPER.I), rel=1e-9)
+
+
+def test_export_script_check_mode() -> None:
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "export_models.py"), "--check"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+@pytest.mark.parametrize("wheel", WHEELS)
+def test_write_model(tmp_path: Path, caster: str, wheel: str) -> None:
+    out = write_model(tmp_path / "robot.xml", ODD, caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert mass_properties(m) == pytest.approx((ODD.m, ODD.I), rel=1e-9)
+    assert m.ngeom == build_model(ODD, caster=caster, wheel=wheel).ngeom  # type: ignore[arg-type]
+
+
+# -- sanity: random torques --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+@pytest.mark.parametrize("wheel", WHEELS)
+def test_random_torques_10s_no_warning_all_finite(caster: str, wheel: str) -> None:
+    """10 s of seeded random wheel torques (new value every 0.1 s, |tau| <= 10 N m)."""
+    robot = Robot(build_model(PAPER, caster=caster, wheel=wheel), d=PAPER.d)  # type: ignore[arg-type]
+    robot.reset()
+    rng = np.random.default_rng(1234)
+    for _ in range(100):
+        robot.set_torques(rng.uniform(-10, 10, size=2))
+        robot.step(100)
+        assert np.all(np.isfinite(robot.data.qpos))
+        assert np.all(np.isfinite(robot.data.qvel))
+    assert robot.time == pytest.approx(10.0)
+    assert robot.warnings() == {}
+    # still on its wheels: axle at height r, roll and pitch within 0.1 degree
+    assert abs(robot.data.qpos[2] - PAPER.r) < 1e-3
+    quat = robot.data.qpos[3:7]
+    up = np.array([2 * (quat[1] * quat[3] + quat[0] * quat[2]), 0, 0])  # x of body z axis
+    up[1] = 2 * (quat[2] * quat[3] - quat[0] * quat[1])
+    assert np.linalg.norm(up[:2]) < math.radians(0.1)

@@ -111,6 +111,18 @@ class Sum:
         return r, l_
 
 
+class Scaled:
+    """``scale`` times another disturbance (scenario key ``disturbance.scale``)."""
+
+    def __init__(self, inner: Disturbance, scale: float) -> None:
+        self.inner = inner
+        self.scale = float(scale)
+
+    def __call__(self, t: float) -> Pair:
+        a, b = self.inner(t)
+        return self.scale * a, self.scale * b
+
+
 def make_disturbance(kind: str, *, seed: int = 0, **kwargs: object) -> Disturbance:
     """Build one disturbance term by ``kind`` with keyword options (see module docstring)."""
     pairs = {"amplitude", "omega", "phase", "value", "std"}

@@ -447,3 +447,69 @@ def summarize(result: SimResult) -> dict[str, Any]:
         "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else math.nan,
     }
     return dict(_finite_or_none(summary))
+
+
+class MujocoControlCallback:
+    """Run a controller as MuJoCo's control callback (``mujoco.set_mjcb_control``).
+
+    MuJoCo's own loops (``mj_step`` from any code, the interactive viewer) then apply the
+    controller: every ``control_dt`` seconds of ``data.time`` it reads the measured state
+    through :class:`wmr_mujoco.robot.Robot`, computes the torques and holds them; ``tau_d``
+    is refreshed every physics step. Use as a context manager so the global callback is
+    removed afterwards::
+
+        with MujocoControlCallback(robot, controller, reference, disturbance):
+            mujoco.mj_step(robot.model, robot.data, 1000)
+
+    Attributes:
+        last: the last :class:`~wmr_mujoco.controllers.ControlOutput`.
+        calls: number of controller calls.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        controller: Controller,
+        reference: Reference,
+        disturbance: Disturbance,
+        *,
+        control_dt: float | None = None,
+    ) -> None:
+        self.robot = robot
+        self.controller = controller
+        self.reference = reference
+        self.disturbance = disturbance
+        self.control_dt = float(control_dt or robot.timestep)
+        self.substeps = whole_multiple(self.control_dt, robot.timestep, "control_dt", "timestep")
+        self.steps = 0
+        self.calls = 0
+        self.last: Any = None
+        controller.reset(self.control_dt)
+
+    def __call__(self, model: Any, data: Any) -> None:
+        # Time is counted in physics steps (not data.time) so that control instants are
+        # exact, as in :func:`simulate`.
+        k, r = divmod(self.steps, self.substeps)
+        t = self.steps * self.robot.timestep
+        if r == 0:
+            p = self.robot.pose()
+            v = self.robot.velocity()
+            ref = self.reference.sample(k * self.control_dt)
+            self.last = self.controller.compute(
+                t, (float(p[0]), float(p[1]), float(p[2])), (float(v[0]), float(v[1])), ref
+            )
+            self.robot.set_torques(self.last.tau)
+            self.calls += 1
+        self.robot.set_disturbance(self.disturbance(t))
+        self.steps += 1
+
+    def __enter__(self) -> MujocoControlCallback:
+        import mujoco
+
+        mujoco.set_mjcb_control(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import mujoco
+
+        mujoco.set_mjcb_control(None)

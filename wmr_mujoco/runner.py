@@ -1,0 +1,221 @@
+"""Run a scenario end to end: build the plant, controller, reference and disturbance,
+simulate, and write ``run.mcap``, ``summary.json`` and the figures to an output folder.
+
+This is what ``wmr run`` and each batch job call; the Python example in the README too::
+
+    from wmr_mujoco import scenario, runner
+    outcome = runner.run(scenario.load("paper-disturbance"), out_dir="runs/example")
+    print(outcome.summary["position_error_rms_last10s_m"])
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wmr_mujoco import __version__
+from wmr_mujoco.controllers import Controller, make_controller
+from wmr_mujoco.disturbances import Constant, Disturbance, Scaled, Sum, make_disturbance
+from wmr_mujoco.reference import PathReference, make_reference
+from wmr_mujoco.scenario import Scenario
+from wmr_mujoco.sim import AnalyticPlant, MujocoPlant, Plant, Recorder, SimResult, simulate
+
+
+@dataclass(frozen=True)
+class Parts:
+    """The objects a scenario is made of, ready for :func:`wmr_mujoco.sim.simulate`."""
+
+    plant: Plant
+    controller: Controller
+    reference: PathReference
+    disturbance: Disturbance
+    model_xml: str
+
+
+def build_disturbance(scn: Scenario) -> Disturbance:
+    """The scenario's summed, scaled disturbance; noise terms seeded from ``sim.seed``."""
+    terms = []
+    for i, term in enumerate(scn.disturbance_terms):
+        opts = {k: v for k, v in term.items() if k != "kind"}
+        terms.append(make_disturbance(term["kind"], seed=scn.sim.seed * 1000 + i, **opts))
+    if not terms:
+        return Constant((0.0, 0.0))
+    total: Disturbance = terms[0] if len(terms) == 1 else Sum(terms)
+    return total if scn.disturbance_scale == 1.0 else Scaled(total, scn.disturbance_scale)
+
+
+def build(scn: Scenario, *, plant: str | None = None) -> Parts:
+    """Build every part of ``scn``; ``plant`` overrides ``sim.plant``."""
+    from wmr_mujoco import model as model_mod
+
+    kind = plant or scn.plant
+    xml = model_mod.to_xml(scn.robot, caster=scn.caster, wheel=scn.wheel, timestep=scn.sim.dt)  # type: ignore[arg-type]
+    if kind == "mujoco":
+        import mujoco
+
+        from wmr_mujoco.robot import Robot
+
+        robot = Robot(mujoco.MjModel.from_xml_string(xml), d=scn.robot.d)
+        the_plant: Plant = MujocoPlant(robot)
+    elif kind == "analytic":
+        the_plant = AnalyticPlant(scn.robot, scn.analytic_model, timestep=scn.sim.dt)  # type: ignore[arg-type]
+    else:
+        raise ValueError(f"--plant: expected mujoco or analytic, got {kind!r}")
+    reference = make_reference(
+        scn.reference.kind, d=scn.robot.d, phi0=scn.reference.phi0, **scn.reference.options
+    )
+    return Parts(the_plant, make_controller(scn.controller), reference, build_disturbance(scn), xml)
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What :func:`run` produced."""
+
+    result: SimResult
+    summary: dict[str, Any]
+    out_dir: Path | None
+    files: list[Path]
+
+
+def metadata(scn: Scenario, plant: str) -> dict[str, dict[str, str]]:
+    """MCAP metadata records: the resolved scenario, parameters, gains, seed, versions."""
+    from importlib.metadata import version
+
+    c = scn.controller
+    return {
+        "scenario": {"name": scn.name, "description": scn.description, "plant": plant,
+                     "toml": scn.to_toml()},
+        "robot": {k: repr(v) for k, v in scn.robot.as_dict().items()},
+        "controller": {
+            "type": c.type,
+            "model": c.model,
+            **{f"nominal.{k}": repr(v) for k, v in c.nominal.as_dict().items()},
+            **{f"kinematic.{k}": repr(v) for k, v in vars(c.kinematic).items()},
+            **{f"torque.{k}": repr(v) for k, v in vars(c.torque).items()},
+        },
+        "sim": {"seed": str(scn.sim.seed), "dt": repr(scn.sim.dt),
+                "control_dt": repr(scn.sim.control_dt), "duration": repr(scn.sim.duration)},
+        "versions": {"wmr-mujoco": __version__, "mujoco": version("mujoco"),
+                     "numpy": version("numpy")},
+    }
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically (a crash never leaves half a file) with NaN as null."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n", "utf-8")
+    tmp.replace(path)
+
+
+def _nan_to_none(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _nan_to_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_nan_to_none(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def run(
+    scn: Scenario,
+    out_dir: str | Path | None = None,
+    *,
+    plant: str | None = None,
+    log: bool | None = None,
+    plots: bool | None = None,
+    live: bool = False,
+    progress: bool | None = False,
+    extra_recorders: Sequence[Recorder] = (),
+    scenario_text: str | None = None,
+) -> RunOutcome:
+    """Run ``scn``; with ``out_dir`` write ``run.mcap``, ``summary.json`` and ``plots/``.
+
+    ``log`` and ``plots`` default to the scenario's ``output`` section. The log is closed
+    (indexed) whatever happens, Ctrl-C included; ``summary.json`` is written for diverged
+    and interrupted runs too.
+    """
+    kind = plant or scn.plant
+    parts = build(scn, plant=kind)
+    out = Path(out_dir) if out_dir is not None else None
+    do_log = scn.output["log"] if log is None else log
+    do_plots = scn.output["plots"] if plots is None else plots
+    files: list[Path] = []
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    with ExitStack() as stack:
+        recorders: list[Recorder] = list(extra_recorders)
+        if out is not None and do_log:
+            from wmr_mujoco.recording import McapRecorder
+
+            mcap_path = out / "run.mcap"
+            recorders.append(
+                stack.enter_context(
+                    McapRecorder(
+                        mcap_path,
+                        model_xml=parts.model_xml,
+                        metadata=metadata(scn, kind),
+                        attachments={
+                            "model.xml": parts.model_xml.encode(),
+                            "scenario.toml": (scenario_text or scn.to_toml()).encode(),
+                            "scenario.resolved.toml": scn.to_toml().encode(),
+                        },
+                        display_rate_hz=scn.output["display_rate_hz"],
+                        reference_path=parts.reference.path(scn.sim.duration),
+                    )
+                )
+            )
+            files.append(mcap_path)
+        if live:
+            from wmr_mujoco.recording import LiveStreamer
+
+            recorders.append(
+                stack.enter_context(
+                    LiveStreamer(
+                        host=scn.output["live_host"],
+                        port=scn.output["live_port"],
+                        model_xml=parts.model_xml,
+                        display_rate_hz=scn.output["display_rate_hz"],
+                        reference_path=parts.reference.path(scn.sim.duration),
+                    )
+                )
+            )
+        result = simulate(
+            parts.plant,
+            parts.controller,
+            parts.reference,
+            parts.disturbance,
+            scn.sim,
+            recorders=recorders,
+            progress=progress,
+            plant_name=kind,
+        )
+    summary = {"scenario": scn.name, **result.summary()}
+    if out is not None:
+        write_json(out / "summary.json", summary)
+        files.append(out / "summary.json")
+        if do_plots and do_log and len(result) > 1:
+            from wmr_mujoco.plots import plot_run
+
+            files.extend(plot_run(out / "run.mcap", out / "plots"))
+    return RunOutcome(result, summary, out, files)
+
+
+def default_out_dir(name: str, plant: str, root: str | Path = "runs") -> Path:
+    """``runs/<scenario>-<plant>-NNN``: a new folder that never overwrites an earlier run."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    i = 1
+    while True:
+        candidate = root / f"{name}-{plant}-{i:03d}"
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            i += 1
+            continue
+        return candidate

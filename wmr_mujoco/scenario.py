@@ -1,0 +1,611 @@
+"""Scenario files (TOML): schema, validation, ``--set`` overrides, bundled scenarios.
+
+A scenario has the sections ``robot``, ``controller`` (with ``nominal``, ``kinematic``,
+``torque``), ``reference``, ``disturbance``, ``sim`` and ``output`` (DESIGN.md). Every key
+has a default (:data:`SCHEMA`), so a file only states what differs. Plant parameters
+(``robot.*``) and the controller's nominal model (``controller.nominal.*``) are separate
+keys: uncertainty means they differ.
+
+Validation happens before anything runs: unknown keys (with the closest valid key
+suggested), wrong types, non-finite or out-of-range values all raise
+:class:`ScenarioError`, whose message names the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import inspect
+import math
+import tomllib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from wmr_mujoco import disturbances as dist_mod
+from wmr_mujoco import reference as ref_mod
+from wmr_mujoco.controllers import ControllerSpec, KinematicGains, TorqueGains
+from wmr_mujoco.kinematic import D_HAT_LAWS
+from wmr_mujoco.params import DYNAMIC_MODELS, RobotParams
+from wmr_mujoco.sim import SensorOptions, SimOptions, whole_multiple
+from wmr_mujoco.torque import REALISATIONS
+
+PLANTS = ("mujoco", "analytic")
+CASTERS = ("ball", "swivel")
+WHEELS = ("ideal", "wide")
+
+
+class ScenarioError(ValueError):
+    """A bad scenario: the message names the key (or file) and what was expected."""
+
+
+# --------------------------------------------------------------------------- field specs
+@dataclass(frozen=True)
+class Field:
+    """One scenario key: its default, a one-line doc, and a checker returning the clean value."""
+
+    default: Any
+    doc: str
+    check: Callable[[str, Any], Any]
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def number(lo: float | None = None, *, lo_open: bool = False, hi: float | None = None) -> Callable[[str, Any], float]:
+    def check(key: str, v: Any) -> float:
+        if not _is_number(v):
+            raise ScenarioError(f"{key}: expected a number, got {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise ScenarioError(f"{key}: expected a finite number, got {v!r}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise ScenarioError(f"{key}: must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+        if hi is not None and v > hi:
+            raise ScenarioError(f"{key}: must be <= {hi:g}, got {v!r}")
+        return v
+
+    return check
+
+
+def integer(lo: int | None = None) -> Callable[[str, Any], int]:
+    def check(key: str, v: Any) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ScenarioError(f"{key}: expected an integer, got {v!r}")
+        if lo is not None and v < lo:
+            raise ScenarioError(f"{key}: must be >= {lo}, got {v!r}")
+        return int(v)
+
+    return check
+
+
+def vector(n: int, lo: float | None = None, *, lo_open: bool = False, broadcast: bool = True) -> Callable[[str, Any], tuple[float, ...]]:
+    item = number(lo, lo_open=lo_open)
+
+    def check(key: str, v: Any) -> tuple[float, ...]:
+        if _is_number(v) and broadcast:
+            v = [v] * n
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            what = f"a number or a list of {n} numbers" if broadcast else f"a list of {n} numbers"
+            raise ScenarioError(f"{key}: expected {what}, got {v!r}")
+        return tuple(item(f"{key}[{i}]", x) for i, x in enumerate(v))
+
+    return check
+
+
+def choice(options: Iterable[str]) -> Callable[[str, Any], str]:
+    opts = tuple(options)
+
+    def check(key: str, v: Any) -> str:
+        if not isinstance(v, str) or v not in opts:
+            hint = difflib.get_close_matches(str(v), opts, n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ScenarioError(f"{key}: expected one of {list(opts)}, got {v!r}{extra}")
+        return v
+
+    return check
+
+
+def string(key: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise ScenarioError(f"{key}: expected a string, got {v!r}")
+    return v
+
+
+def boolean(key: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ScenarioError(f"{key}: expected true or false, got {v!r}")
+    return v
+
+
+def any_table(key: str, v: Any) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise ScenarioError(f"{key}: expected a table, got {v!r}")
+    return dict(v)
+
+
+def heading(key: str, v: Any) -> float | str:
+    if isinstance(v, str):
+        return choice(("auto", "periodic", "tangent"))(key, v)
+    return number()(key, v)
+
+
+_POS = number(0.0, lo_open=True)
+_NONNEG = number(0.0)
+
+_PARAM_DOCS = {
+    "b": "half the distance between the driven wheels (m)",
+    "r": "wheel radius (m)",
+    "d": "distance from the axle midpoint P0 forward to the centre of mass Pc (m)",
+    "m_c": "chassis mass (kg)",
+    "m_w": "mass of one driven wheel (kg)",
+    "I_c": "chassis yaw inertia about Pc (kg m^2)",
+    "I_w": "wheel spin inertia (kg m^2)",
+    "I_m": "wheel inertia about a diameter (kg m^2)",
+}
+
+
+def _param_fields(prefix: str) -> dict[str, Field]:
+    default = RobotParams()
+    return {
+        f.name: Field(
+            getattr(default, f.name),
+            f"{prefix}: {_PARAM_DOCS[f.name]}",
+            _NONNEG if f.name == "d" else _POS,
+        )
+        for f in fields(RobotParams)
+    }
+
+
+_K, _T = KinematicGains(), TorqueGains()
+_S, _SENS = SimOptions(), SensorOptions()
+
+Schema = dict[str, Any]  # key -> Field or nested Schema
+
+SCHEMA: Schema = {
+    "description": Field("", "one-line description of the scenario", string),
+    "robot": {
+        **_param_fields("plant"),
+        "caster": Field("ball", "caster variant: ball (low-friction sphere) or swivel", choice(CASTERS)),
+        "wheel": Field("ideal", "wheel contact: ideal (one point) or wide (4 cm cylinder, unmodelled dynamics)", choice(WHEELS)),
+    },
+    "controller": {
+        "type": Field("asmc", "controller name: asmc, smc, smc_boundary, computed_torque or a plugin", string),
+        "model": Field("physical_wheels", "controller's dynamic model: printed, physical, physical_wheels", choice(DYNAMIC_MODELS)),
+        "nominal": _param_fields("controller's nominal model"),
+        "kinematic": {
+            "k1": Field(_K.k1, "gain k1 of eq. 9 (1/s)", _POS),
+            "k2": Field(_K.k2, "gain k2 of eq. 9 (1/m)", _POS),
+            "d_hat_law": Field(_K.d_hat_law, "d_hat law of eq. 10: corrected (default), printed, fixed", choice(D_HAT_LAWS)),
+            "d_hat0": Field(_K.d_hat0, "initial estimate of d (m)", number()),
+        },
+        "torque": {
+            "lam": Field(list(_T.lam), "Lambda of eq. 12, per channel u, w (1/s)", vector(2, 0.0, lo_open=True)),
+            "K": Field(list(_T.K), "K of eq. 21, per channel", vector(2, 0.0)),
+            "K_d": Field(list(_T.K_d), "K_d of eq. 23, per channel", vector(2, 0.0, lo_open=True)),
+            "k_s": Field(list(_T.k_s), "switching gain of eq. 18 (smc, smc_boundary)", vector(2, 0.0)),
+            "boundary_layer": Field(list(_T.boundary_layer), "boundary layer width (smc_boundary)", vector(2, 0.0, lo_open=True)),
+            "realisation": Field(_T.realisation, "discrete realisation of the e_v'' term: implicit, drop, naive, filtered", choice(REALISATIONS)),
+            "filter_bandwidth": Field(_T.filter_bandwidth, "bandwidth of the filtered realisation (rad/s)", _POS),
+            "kp": Field(list(_T.kp), "proportional gain of computed_torque (1/s)", vector(2, 0.0)),
+            "ki": Field(list(_T.ki), "integral gain of computed_torque (1/s^2)", vector(2, 0.0)),
+            "tau_max": Field(_T.tau_max, "torque saturation (N m); 0 = none", _NONNEG),
+            "tau_d_hat0": Field(list(_T.tau_d_hat0), "initial disturbance estimate (N m)", vector(2)),
+        },
+        "options": Field({}, "free-form options passed to plugin controllers", any_table),
+    },
+    "reference": {
+        "kind": Field("sinusoid", "reference path: " + ", ".join(ref_mod.REFERENCE_KINDS), choice(ref_mod.REFERENCE_KINDS)),
+        "phi0": Field("auto", "initial reference heading: auto, periodic, tangent or a number (rad)", heading),
+        # Kind-specific keys are checked against the path's own signature (see _check_reference).
+    },
+    "disturbance": {
+        "scale": Field(1.0, "factor multiplying every disturbance term", _NONNEG),
+        "terms": Field([], "list of disturbance terms {kind = ..., ...}: sinusoid, constant, step, impulse, noise", lambda k, v: v),
+    },
+    "sim": {
+        "plant": Field("mujoco", "plant: mujoco or analytic", choice(PLANTS)),
+        "analytic_model": Field("physical_wheels", "dynamic model of the analytic plant", choice(DYNAMIC_MODELS)),
+        "duration": Field(_S.duration, "simulated time (s)", _POS),
+        "dt": Field(_S.dt, "physics step (s)", number(0.0, lo_open=True, hi=0.1)),
+        "control_dt": Field(_S.control_dt, "control period (s), a whole multiple of sim.dt", _POS),
+        "pose0": Field(list(_S.pose0), "initial pose of Pc (x, y, phi) (m, m, rad)", vector(3, broadcast=False)),
+        "v0": Field(list(_S.v0), "initial velocity (u, w) of P0 (m/s, rad/s)", vector(2, broadcast=False)),
+        "max_position_error": Field(_S.max_position_error, "divergence bound on the position error (m)", _POS),
+        "max_torque": Field(_S.max_torque, "divergence bound on |tau| (N m)", _POS),
+        "seed": Field(_S.seed, "seed of everything random in the run", integer(0)),
+        "sensor": {
+            "pose_noise": Field(list(_SENS.pose_noise), "std of measured (x, y, phi)", vector(3, 0.0)),
+            "velocity_noise": Field(list(_SENS.velocity_noise), "std of measured (u, w)", vector(2, 0.0)),
+            "delay": Field(_SENS.delay, "measurement delay (s), whole multiple of sim.control_dt", _NONNEG),
+        },
+    },
+    "output": {
+        "log": Field(True, "write run.mcap", boolean),
+        "plots": Field(True, "write the paper's figures as PNG", boolean),
+        "display_rate_hz": Field(50.0, "rate of /tf and /scene in the log (Hz)", _POS),
+        "live_host": Field("127.0.0.1", "host of the live Foxglove WebSocket server", string),
+        "live_port": Field(8765, "port of the live Foxglove WebSocket server", integer(0)),
+    },
+}
+
+
+def _flat_keys(schema: Schema, prefix: str = "") -> dict[str, Field]:
+    out: dict[str, Field] = {}
+    for key, spec in schema.items():
+        full = f"{prefix}{key}"
+        if isinstance(spec, Field):
+            out[full] = spec
+        else:
+            out.update(_flat_keys(spec, full + "."))
+    return out
+
+
+def _defaults(schema: Schema) -> dict[str, Any]:
+    return {
+        k: copy.deepcopy(v.default) if isinstance(v, Field) else _defaults(v)
+        for k, v in schema.items()
+    }
+
+
+def all_keys() -> list[str]:
+    """Every fixed scenario key, dotted (kind-specific reference/disturbance keys excluded)."""
+    return sorted(_flat_keys(SCHEMA))
+
+
+def key_docs() -> dict[str, tuple[Any, str]]:
+    """Dotted key -> (default, description), for documentation."""
+    return {k: (f.default, f.doc) for k, f in sorted(_flat_keys(SCHEMA).items())}
+
+
+# --------------------------------------------------------------------------- the scenario
+@dataclass(frozen=True)
+class ReferenceSpec:
+    kind: str
+    phi0: float | str
+    options: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: the project's dataclasses plus the resolved table.
+
+    Attributes:
+        name: bundled name or file stem.
+        description: one line.
+        robot: the plant's parameters.
+        caster, wheel: MJCF variants of the plant.
+        controller: everything the controller is built from.
+        reference: reference path kind and options.
+        disturbance_terms: validated disturbance terms (``kind`` plus options), unscaled.
+        disturbance_scale: factor on every term.
+        sim: runner options.
+        plant: ``mujoco`` or ``analytic``.
+        analytic_model: dynamic model of the analytic plant.
+        output: the ``output`` table.
+        table: the full resolved table (every key), as TOML would hold it.
+    """
+
+    name: str
+    description: str
+    robot: RobotParams
+    caster: str
+    wheel: str
+    controller: ControllerSpec
+    reference: ReferenceSpec
+    disturbance_terms: tuple[dict[str, Any], ...]
+    disturbance_scale: float
+    sim: SimOptions
+    plant: str
+    analytic_model: str
+    output: dict[str, Any]
+    table: dict[str, Any]
+
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML (every key, defaults filled in)."""
+        return tomli_w.dumps(self.table)
+
+    def with_overrides(self, sets: Mapping[str, Any]) -> Scenario:
+        """A new scenario with dotted keys replaced by (already typed) values."""
+        table = copy.deepcopy(self.table)
+        for key, value in sets.items():
+            set_dotted(table, key, value)
+        return from_table(table, name=self.name)
+
+
+def set_dotted(table: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``a.b.c`` (list items by index: ``disturbance.terms.0.amplitude``) in ``table``."""
+    parts = key.split(".")
+    if not all(parts):
+        raise ScenarioError(f"--set {key}: empty part in dotted key")
+    node: Any = table
+    for i, part in enumerate(parts[:-1]):
+        where = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            node = _list_item(node, part, where)
+        else:
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            if not isinstance(nxt, (dict, list)):
+                raise ScenarioError(f"{where}: is a value, not a table; cannot set {key}")
+            node = nxt
+    last = parts[-1]
+    if isinstance(node, list):
+        idx = _index(node, last, key)
+        node[idx] = value
+    else:
+        node[last] = value
+
+
+def _index(node: list[Any], part: str, where: str) -> int:
+    if not part.isdigit() or int(part) >= len(node):
+        raise ScenarioError(f"{where}: expected a list index 0..{len(node) - 1}, got {part!r}")
+    return int(part)
+
+
+def _list_item(node: list[Any], part: str, where: str) -> Any:
+    return node[_index(node, part, where)]
+
+
+def parse_set(item: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` with VALUE parsed as a TOML value (bare words are strings)."""
+    if "=" not in item:
+        raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
+    key, raw = item.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    if not key:
+        raise ScenarioError(f"--set {item!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        if any(c in raw for c in "[]{}\"'=,"):
+            raise ScenarioError(f"--set {key}: cannot parse value {raw!r} (use TOML syntax)") from None
+        value = raw  # a bare word: a string, e.g. controller.type=smc
+    return key, value
+
+
+def _unknown(key: str, valid: Iterable[str]) -> ScenarioError:
+    valid = list(valid)
+    leaf = key.rsplit(".", 1)[-1]
+    prefix = key.rsplit(".", 1)[0] + "." if "." in key else ""
+    hint = difflib.get_close_matches(leaf, [v.rsplit(".", 1)[-1] for v in valid], n=1, cutoff=0.6)
+    full = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+    suggestion = full[0] if full else (prefix + hint[0] if hint else None)
+    extra = f"; did you mean {suggestion!r}?" if suggestion else ""
+    return ScenarioError(f"{key}: unknown key{extra}")
+
+
+def _validate(table: Mapping[str, Any], schema: Schema, prefix: str, out: dict[str, Any]) -> None:
+    for key, value in table.items():
+        full = f"{prefix}{key}"
+        spec = schema.get(key)
+        if spec is None:
+            raise _unknown(full, [f"{prefix}{k}" for k in schema])
+        if isinstance(spec, Field):
+            out[key] = spec.check(full, value)
+        else:
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{full}: expected a table (section), got {value!r}")
+            _validate(value, spec, full + ".", out.setdefault(key, {}))
+
+
+def _signature_keys(fn: Callable[..., Any]) -> dict[str, inspect.Parameter]:
+    return {
+        n: p
+        for n, p in inspect.signature(fn).parameters.items()
+        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+    }
+
+
+def _check_options(prefix: str, options: dict[str, Any], fn: Callable[..., Any], skip: set[str]) -> dict[str, Any]:
+    allowed = {k: p for k, p in _signature_keys(fn).items() if k not in skip}
+    clean: dict[str, Any] = {}
+    for key, value in options.items():
+        if key not in allowed:
+            raise _unknown(f"{prefix}.{key}", [f"{prefix}.{k}" for k in allowed])
+        clean[key] = _check_loose(f"{prefix}.{key}", value)
+    return clean
+
+
+def _check_loose(key: str, value: Any) -> Any:
+    """Numbers finite, lists of finite numbers (nested once), strings and booleans as they are."""
+    if _is_number(value):
+        return number()(key, value)
+    if isinstance(value, list):
+        return [_check_loose(f"{key}[{i}]", v) for i, v in enumerate(value)]
+    if isinstance(value, (str, bool)):
+        return value
+    raise ScenarioError(f"{key}: expected a number, a list or a string, got {value!r}")
+
+
+_DISTURBANCE_FNS: dict[str, Callable[..., Any]] = {
+    "sinusoid": dist_mod.Sinusoid,
+    "constant": dist_mod.Constant,
+    "step": dist_mod.Step,
+    "impulse": dist_mod.Impulse,
+    "noise": dist_mod.Noise,
+}
+
+
+def from_table(raw: Mapping[str, Any], *, name: str = "scenario") -> Scenario:
+    """Validate a raw scenario table (as parsed from TOML, overrides applied) into a Scenario."""
+    table = _defaults(SCHEMA)
+    raw = dict(raw)
+    ref_raw = dict(raw.pop("reference", {}) or {})
+    dist_raw = raw.pop("disturbance", {}) or {}
+    if not isinstance(ref_raw, dict):
+        raise ScenarioError(f"reference: expected a table, got {ref_raw!r}")
+    if not isinstance(dist_raw, dict):
+        raise ScenarioError(f"disturbance: expected a table, got {dist_raw!r}")
+    _validate(raw, SCHEMA, "", table)
+
+    # reference: kind first, then the kind's own keys
+    ref_fixed = {k: ref_raw.pop(k) for k in ("kind", "phi0") if k in ref_raw}
+    _validate(ref_fixed, SCHEMA["reference"], "reference.", table["reference"])
+    kind = table["reference"]["kind"]
+    path_fn = ref_mod._PATHS[kind]
+    ref_opts = _check_options("reference", ref_raw, path_fn, set())
+    table["reference"].update(ref_opts)
+
+    # disturbance: scale and a list of terms
+    terms_raw = dist_raw.get("terms", [])
+    _validate({k: v for k, v in dist_raw.items() if k != "terms"}, SCHEMA["disturbance"], "disturbance.", table["disturbance"])
+    if not isinstance(terms_raw, list):
+        raise ScenarioError(f"disturbance.terms: expected a list of tables, got {terms_raw!r}")
+    terms: list[dict[str, Any]] = []
+    for i, term in enumerate(terms_raw):
+        where = f"disturbance.terms.{i}"
+        if not isinstance(term, dict):
+            raise ScenarioError(f"{where}: expected a table {{kind = ...}}, got {term!r}")
+        term = dict(term)
+        kind_t = choice(_DISTURBANCE_FNS)(f"{where}.kind", term.pop("kind", None))
+        opts = _check_options(where, term, _DISTURBANCE_FNS[kind_t], {"seed"})
+        try:
+            dist_mod.make_disturbance(kind_t, **opts)
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(f"{where}: {exc}") from None
+        terms.append({"kind": kind_t, **opts})
+    table["disturbance"]["terms"] = terms
+
+    return _build(table, name)
+
+
+def _build(table: dict[str, Any], name: str) -> Scenario:
+    def params(section: dict[str, Any], key: str) -> RobotParams:
+        try:
+            return RobotParams(**{f.name: section[f.name] for f in fields(RobotParams)})
+        except ValueError as exc:
+            raise ScenarioError(f"{key}: {exc}") from None
+
+    robot = params(table["robot"], "robot")
+    c = table["controller"]
+    spec = ControllerSpec(
+        type=c["type"],
+        model=c["model"],
+        nominal=params(c["nominal"], "controller.nominal"),
+        kinematic=KinematicGains(**c["kinematic"]),
+        torque=TorqueGains(**{k: tuple(v) if isinstance(v, list) else v for k, v in c["torque"].items()}),
+        options=dict(c["options"]),
+    )
+    s = table["sim"]
+    sensor = SensorOptions(
+        pose_noise=tuple(s["sensor"]["pose_noise"]),  # type: ignore[arg-type]
+        velocity_noise=tuple(s["sensor"]["velocity_noise"]),  # type: ignore[arg-type]
+        delay=s["sensor"]["delay"],
+    )
+    sim = SimOptions(
+        duration=s["duration"],
+        dt=s["dt"],
+        control_dt=s["control_dt"],
+        pose0=tuple(s["pose0"]),  # type: ignore[arg-type]
+        v0=tuple(s["v0"]),  # type: ignore[arg-type]
+        max_position_error=s["max_position_error"],
+        max_torque=s["max_torque"],
+        seed=s["seed"],
+        sensor=sensor,
+    )
+    try:
+        sim.substeps()
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    try:
+        sim.n_steps()
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    if sensor.delay > 0:
+        try:
+            whole_multiple(sensor.delay, sim.control_dt, "sim.sensor.delay", "sim.control_dt")
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
+    r = table["reference"]
+    ref = ReferenceSpec(r["kind"], r["phi0"], {k: v for k, v in r.items() if k not in ("kind", "phi0")})
+    try:  # build once so that bad path options fail here, naming the section
+        ref_mod.make_reference(ref.kind, d=robot.d, phi0=ref.phi0, **ref.options)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"reference: {exc}") from None
+    # Normalise the table to plain TOML types (tuples -> lists).
+    clean = _plain(table)
+    return Scenario(
+        name=name,
+        description=table["description"],
+        robot=robot,
+        caster=table["robot"]["caster"],
+        wheel=table["robot"]["wheel"],
+        controller=spec,
+        reference=ref,
+        disturbance_terms=tuple(table["disturbance"]["terms"]),
+        disturbance_scale=table["disturbance"]["scale"],
+        sim=sim,
+        plant=s["plant"],
+        analytic_model=s["analytic_model"],
+        output=dict(table["output"]),
+        table=clean,
+    )
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+# --------------------------------------------------------------------------- loading
+def bundled_names() -> list[str]:
+    """Names of the scenarios shipped inside the package."""
+    files = resources.files("wmr_mujoco") / "scenarios"
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def bundled_text(name: str) -> str:
+    return (resources.files("wmr_mujoco") / "scenarios" / f"{name}.toml").read_text("utf-8")
+
+
+def read_table(source: str) -> tuple[dict[str, Any], str, str]:
+    """Parse a bundled name or a TOML file: ``(table, name, text)``; errors name the file."""
+    if source in bundled_names():
+        text = bundled_text(source)
+        where, name = f"bundled scenario {source!r}", source
+    else:
+        path = Path(source)
+        if not path.suffix and not path.exists():
+            hint = difflib.get_close_matches(source, bundled_names(), n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else f"; bundled: {bundled_names()}"
+            raise ScenarioError(f"{source}: no such bundled scenario or file{extra}")
+        if not path.is_file():
+            raise ScenarioError(f"{source}: file not found")
+        try:
+            text = path.read_text("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"{source}: cannot read: {exc}") from None
+        where, name = str(path), path.stem
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{where}: malformed TOML: {exc}") from None
+    return table, name, text
+
+
+def load(source: str, sets: Iterable[str] = ()) -> Scenario:
+    """Load a bundled scenario or TOML file, apply ``--set KEY=VALUE`` items, validate."""
+    table, name, _ = read_table(source)
+    for item in sets:
+        key, value = parse_set(item)
+        set_dotted(table, key, value)
+    return from_table(table, name=name)
+
+
+def describe_bundled() -> dict[str, str]:
+    """Bundled scenario name -> its one-line description."""
+    out = {}
+    for n in bundled_names():
+        table, _, _ = read_table(n)
+        out[n] = str(table.get("description", ""))
+    return out

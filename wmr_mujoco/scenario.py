@@ -28,7 +28,12 @@ import tomli_w
 
 from wmr_mujoco import disturbances as dist_mod
 from wmr_mujoco import reference as ref_mod
-from wmr_mujoco.controllers import ControllerSpec, KinematicGains, TorqueGains
+from wmr_mujoco.controllers import (
+    ControllerSpec,
+    KinematicGains,
+    TorqueGains,
+    available_controllers,
+)
 from wmr_mujoco.kinematic import D_HAT_LAWS
 from wmr_mujoco.params import DYNAMIC_MODELS, RobotParams
 from wmr_mujoco.sim import SensorOptions, SimOptions, whole_multiple
@@ -493,6 +498,13 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
         torque=TorqueGains(**{k: tuple(v) if isinstance(v, list) else v for k, v in c["torque"].items()}),
         options=dict(c["options"]),
     )
+    known = available_controllers()
+    if spec.type not in known:
+        raise ScenarioError(
+            f"controller.type: unknown controller {spec.type!r}; expected one of "
+            f"{sorted(known)} (plugins register under the entry-point group "
+            f"'wmr_mujoco.controllers')"
+        )
     s = table["sim"]
     sensor = SensorOptions(
         pose_noise=tuple(s["sensor"]["pose_noise"]),  # type: ignore[arg-type]

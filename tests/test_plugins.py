@@ -1,0 +1,113 @@
+"""Third-party controllers through the entry-point group ``wmr_mujoco.controllers``.
+
+A tiny plugin distribution is written, really installed with pip (into a target folder),
+and chosen by name from `wmr run` in a fresh interpreter that has that folder on its path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+PLUGIN = '''
+"""A proportional baseline: the built-in kinematic loop and a plain P torque law."""
+from wmr_mujoco.controllers import ControlOutput, ControllerSpec, KinematicGains
+from wmr_mujoco.kinematic import AdaptiveKinematicController
+
+
+class TinyController:
+    name = "tiny"
+
+    def __init__(self, spec: ControllerSpec) -> None:
+        self.gain = float(spec.options.get("gain", 30.0))
+        self.kin = AdaptiveKinematicController(law="fixed", d_hat0=spec.nominal.d)
+
+    def reset(self, dt):
+        self.dt = dt
+        self.kin.reset()
+        self.calls = 0
+
+    def compute(self, t, pose, v, ref):
+        self.calls += 1
+        cmd = self.kin.command(pose, v, tuple(ref.q), tuple(ref.v), tuple(ref.v_dot))
+        eu, ew = cmd.v_star[0] - v[0], cmd.v_star[1] - v[1]
+        f, n = self.gain * eu, self.gain * ew
+        tau = (f + n, f - n)
+        z = (0.0, 0.0)
+        return ControlOutput(tau, tau, z, z, cmd.e, cmd.v_star, cmd.v_star_dot, z, cmd.d_hat, z)
+
+    def adaptive_state(self):
+        return {"calls": self.calls}
+
+
+def make(spec):
+    return TinyController(spec)
+'''
+
+PYPROJECT = """
+[build-system]
+requires = ["setuptools>=61"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "wmr-tiny-plugin"
+version = "0.0.1"
+
+[project.entry-points."wmr_mujoco.controllers"]
+tiny = "wmr_tiny_plugin:make"
+
+[tool.setuptools]
+py-modules = ["wmr_tiny_plugin"]
+"""
+
+
+@pytest.fixture(scope="module")
+def plugin_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    src = tmp_path_factory.mktemp("plugin_src")
+    (src / "pyproject.toml").write_text(PYPROJECT)
+    (src / "wmr_tiny_plugin.py").write_text(textwrap.dedent(PLUGIN))
+    target = tmp_path_factory.mktemp("plugin_site")
+    cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
+           str(target), str(src)]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    assert list(target.glob("wmr_tiny_plugin-*.dist-info"))
+    return target
+
+
+def test_plugin_is_listed_and_runs_by_name(plugin_site: Path, tmp_path: Path):
+    env = {**os.environ, "PYTHONPATH": str(plugin_site)}
+    listed = subprocess.run(
+        [sys.executable, "-m", "wmr_mujoco.cli", "scenarios"],
+        capture_output=True, text=True, env=env, timeout=120, check=False,
+    )  # fmt: skip
+    assert listed.returncode == 0 and "tiny" in listed.stdout
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_mujoco.cli", "run", "paper-nominal",
+         "--set", "controller.type=tiny", "--set", "controller.options={gain = 40.0}",
+         "--set", "sim.duration=10", "--no-plots", "--set", "output.log=false",
+         "--out", str(out)],
+        capture_output=True, text=True, env=env, timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is False
+    # The plugin really drove the robot: its torques, not the default controller's.
+    assert summary["chattering_index"][0] > 0
+    assert summary["tau_d_hat_error_rms_last10s_Nm"] == [0.0, 0.0]  # it has no estimator
+
+
+def test_without_the_plugin_the_name_is_unknown(tmp_path: Path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_mujoco.cli", "run", "paper-nominal",
+         "--set", "controller.type=tiny", "--out", str(tmp_path / "x")],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert "controller.type" in proc.stderr and "tiny" in proc.stderr

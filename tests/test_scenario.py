@@ -1,0 +1,230 @@
+"""Scenario files and `wmr run` (issue 4): parsing, overrides, bundled scenarios, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from wmr_mujoco import runner, scenario
+from wmr_mujoco.cli import main
+from wmr_mujoco.scenario import ScenarioError
+
+BUNDLED = scenario.bundled_names()
+SUMMARY_KEYS = {
+    "scenario", "plant", "duration_s", "diverged", "divergence_reason",
+    "position_error_rms_m", "position_error_rms_last10s_m", "heading_error_rms_last10s_rad",
+    "velocity_error_rms", "tau_d_hat_error_rms_last10s_Nm", "d_hat_final_m",
+    "torque_peak_Nm", "chattering_index", "wall_time_s", "real_time_factor",
+}  # fmt: skip
+
+
+def test_required_bundled_scenarios_ship():
+    for name in ("paper-disturbance", "paper-uncertain", "paper-nominal", "circle",
+                 "figure-eight", "collision"):  # fmt: skip
+        assert name in BUNDLED
+    assert all(scenario.describe_bundled()[n] for n in BUNDLED)  # one line each
+
+
+def test_paper_cases_as_the_paper_states():
+    i = scenario.load("paper-disturbance")
+    assert i.robot.m_c == 30.0 and i.robot.I_c == 15.625
+    ii = scenario.load("paper-uncertain")
+    assert (ii.robot.m_c, ii.robot.I_c) == (45.0, 25.625)
+    assert (ii.controller.nominal.m_c, ii.controller.nominal.I_c) == (30.0, 15.625)
+    dist = runner.build_disturbance(i)
+    for t in (0.0, 0.3, 1.7):
+        assert dist(t) == pytest.approx((10 * math.sin(3 * t), 10 * math.cos(3 * t)))
+    assert runner.build_disturbance(scenario.load("paper-nominal"))(1.0) == (0.0, 0.0)
+    # Open initial conditions as NOTES.md proposes.
+    assert i.sim.pose0 == (0.0, 0.0, 0.0) and i.sim.v0 == (0.0, 0.0)
+    assert i.controller.kinematic.d_hat0 == 0.0 and i.controller.torque.tau_d_hat0 == (0.0, 0.0)
+    assert i.sim.dt == 1e-3 and i.sim.control_dt == 1e-3
+    # The paper's gains.
+    assert i.controller.kinematic.k1 == 0.1 and i.controller.kinematic.k2 == 0.1
+    assert i.controller.torque.lam == (25.0, 25.0)
+    assert i.controller.torque.K == (0.09, 0.09) and i.controller.torque.K_d == (2.0, 2.0)
+
+
+def test_set_overrides_any_key_with_typed_values():
+    scn = scenario.load(
+        "paper-disturbance",
+        ["robot.m_c=45", "sim.duration=20", "controller.type=smc",
+         "controller.torque.K=[0.2, 0.3]", "controller.torque.lam=10",
+         "disturbance.terms.0.amplitude=[5.0, 5.0]", "output.plots=false",
+         "reference.kind=circle", "reference.radius=2.0"],
+    )  # fmt: skip
+    assert scn.robot.m_c == 45.0 and isinstance(scn.robot.m_c, float)
+    assert scn.sim.duration == 20.0
+    assert scn.controller.type == "smc"
+    assert scn.controller.torque.K == (0.2, 0.3)
+    assert scn.controller.torque.lam == (10.0, 10.0)  # a scalar broadcasts to both channels
+    assert scn.disturbance_terms[0]["amplitude"] == [5.0, 5.0]
+    assert scn.output["plots"] is False
+    assert scn.reference.kind == "circle" and scn.reference.options == {"radius": 2.0}
+    # Plant and nominal model stay separate keys.
+    assert scn.controller.nominal.m_c == 30.0
+
+
+def test_resolved_toml_round_trips():
+    scn = scenario.load("paper-uncertain", ["sim.seed=3"])
+    again = scenario.from_table(__import__("tomllib").loads(scn.to_toml()), name=scn.name)
+    assert again == scn
+
+
+@pytest.mark.parametrize(
+    ("sets", "message"),
+    [
+        (["robot.m_cc=3"], "robot.m_cc: unknown key; did you mean 'robot.m_c'"),
+        (["sim.durration=3"], "did you mean 'sim.duration'"),
+        (["robot.m_c=heavy"], "robot.m_c: expected a number"),
+        (["robot.m_c=-1"], "robot.m_c: must be > 0"),
+        (["robot.r=0"], "robot.r: must be > 0"),
+        (["robot.d=-0.1"], "robot.d: must be >= 0"),
+        (["robot.m_c=nan"], "robot.m_c: expected a finite number"),
+        (["robot.I_c=inf"], "robot.I_c: expected a finite number"),
+        (["sim.control_dt=0.0015"], "sim.control_dt"),
+        (["sim.duration=0.0005"], "sim.duration"),
+        (["controller.model=exact"], "controller.model: expected one of"),
+        (["controller.torque.K=[1, 2, 3]"], "controller.torque.K: expected a number or a list of 2"),
+        (["controller.kinematic.d_hat_law=printd"], "did you mean 'printed'"),
+        (["sim.seed=1.5"], "sim.seed: expected an integer"),
+        (["output.plots=3"], "output.plots: expected true or false"),
+        (["reference.radius=2"], "reference.radius: unknown key"),
+        (["disturbance.terms.0.amplitud=1"], "disturbance.terms.0.amplitud: unknown key"),
+        (["disturbance.terms.3.amplitude=1"], "disturbance.terms.3"),
+        (["sim.sensor.delay=0.0005"], "sim.sensor.delay"),
+        (["robot=3"], "robot: expected a table"),
+        (["robot.m_c=[1,"], "cannot parse value"),
+    ],
+)
+def test_bad_values_are_rejected_naming_the_key(sets, message):
+    with pytest.raises(ScenarioError, match=None) as info:
+        scenario.load("paper-disturbance", sets)
+    assert message in str(info.value), str(info.value)
+
+
+def test_malformed_toml_names_file_and_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[robot]\nm_c = 30\nI_c = = 3\n')
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(str(bad))
+    assert str(bad) in str(info.value) and "line 3" in str(info.value)
+
+
+def test_unknown_scenario_and_missing_file():
+    with pytest.raises(ScenarioError, match="did you mean 'paper-nominal'"):
+        scenario.load("paper-nomnal")
+    with pytest.raises(ScenarioError, match="file not found"):
+        scenario.load("does/not/exist.toml")
+
+
+def test_user_file_scenario(tmp_path):
+    f = tmp_path / "mine.toml"
+    f.write_text('description = "mine"\n[robot]\nm_c = 40.0\n[sim]\nduration = 2.0\n')
+    scn = scenario.load(str(f))
+    assert scn.name == "mine" and scn.robot.m_c == 40.0 and scn.sim.duration == 2.0
+
+
+# ---------------------------------------------------------------- the CLI
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONWARNINGS": "error::DeprecationWarning"}
+    return subprocess.run(
+        [sys.executable, "-m", "wmr_mujoco.cli", *args],
+        capture_output=True, text=True, cwd=cwd, env=env, timeout=300, check=False,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["run", "paper-disturbance", "--set", "robot.m_cc=3"], "robot.m_cc"),
+        (["run", "paper-disturbance", "--set", "robot.m_c=-3"], "robot.m_c"),
+        (["run", "paper-disturbance", "--set", "robot.m_c=nan"], "robot.m_c"),
+        (["run", "paper-disturbance", "--set", "sim.control_dt=0.0015"], "sim.control_dt"),
+        (["run", "nope-scenario"], "nope-scenario"),
+        (["run", "missing.toml"], "missing.toml"),
+        (["run", "paper-disturbance", "--set", "novalue"], "novalue"),
+    ],
+)
+def test_cli_bad_input_exit_2_one_line_no_traceback(args, needle, tmp_path):
+    proc = run_cli(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()  # nothing ran
+
+
+def test_cli_malformed_toml(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sim\nduration = 3\n")
+    proc = run_cli("run", str(bad), cwd=tmp_path)
+    assert proc.returncode == 2 and str(bad) in proc.stderr and "line 1" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_run_writes_summary_and_never_overwrites(tmp_path):
+    args = ["run", "paper-disturbance", "--set", "sim.duration=2", "--no-plots",
+            "--set", "output.log=false"]  # fmt: skip
+    first = run_cli(*args, cwd=tmp_path)
+    second = run_cli(*args, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert second.returncode == 0, second.stderr
+    runs = sorted((tmp_path / "runs").iterdir())
+    assert [r.name for r in runs] == ["paper-disturbance-mujoco-001", "paper-disturbance-mujoco-002"]
+    summary = json.loads((runs[0] / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["diverged"] is False and summary["duration_s"] == pytest.approx(2.0)
+    assert "position error RMS" in first.stdout  # the summary table
+    # --out refuses a non-empty folder
+    again = run_cli(*args, "--out", str(runs[0]), cwd=tmp_path)
+    assert again.returncode == 2 and "not empty" in again.stderr
+
+
+def test_cli_diverged_run_exits_1_and_keeps_summary(tmp_path):
+    out = tmp_path / "div"
+    proc = run_cli("run", "paper-disturbance", "--plant", "analytic", "--set", "sim.duration=3",
+                   "--set", "controller.torque.realisation=naive", "--no-plots", "--out", str(out))  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is True and summary["divergence_reason"]
+
+
+def test_cli_scenarios_lists_and_shows():
+    proc = run_cli("scenarios")
+    assert proc.returncode == 0
+    for name in BUNDLED:
+        assert name in proc.stdout
+    assert "asmc" in proc.stdout
+    show = run_cli("scenarios", "--show", "paper-uncertain")
+    assert show.returncode == 0
+    table = __import__("tomllib").loads(show.stdout)
+    assert table["robot"]["m_c"] == 45.0 and table["controller"]["nominal"]["m_c"] == 30.0
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.parametrize("plant", ["mujoco", "analytic"])
+def test_every_bundled_scenario_runs_briefly_with_a_complete_finite_summary(name, plant):
+    scn = scenario.load(name, ["sim.duration=3"])
+    outcome = runner.run(scn, plant=plant)
+    s = outcome.summary
+    assert SUMMARY_KEYS <= set(s)
+    assert s["diverged"] is False
+    for key in SUMMARY_KEYS - {"scenario", "plant", "divergence_reason", "diverged"}:
+        value = s[key]
+        flat = list(value.values()) if isinstance(value, dict) else (
+            value if isinstance(value, list) else [value])  # fmt: skip
+        assert all(isinstance(v, float) and math.isfinite(v) for v in flat), (key, value)
+
+
+def test_python_api_main_returns_exit_code(tmp_path, capsys):
+    code = main(["run", "paper-nominal", "--plant", "analytic", "--set", "sim.duration=1",
+                 "--no-plots", "--set", "output.log=false", "--out", str(tmp_path / "o")])  # fmt: skip
+    assert code == 0
+    assert "paper-nominal" in capsys.readouterr().out

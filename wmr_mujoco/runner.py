@@ -150,6 +150,17 @@ def run(
         out.mkdir(parents=True, exist_ok=True)
     with ExitStack() as stack:
         recorders: list[Recorder] = list(extra_recorders)
+        live_opts = None
+        if live:
+            from wmr_mujoco.recording import LiveOptions
+
+            live_opts = LiveOptions(host=scn.output["live_host"], port=scn.output["live_port"])
+        common: dict[str, Any] = {
+            "model_xml": parts.model_xml,
+            "display_rate_hz": scn.output["display_rate_hz"],
+            "d": scn.robot.d,
+            "reference_path": parts.reference.path(scn.sim.duration),
+        }
         if out is not None and do_log:
             from wmr_mujoco.recording import McapRecorder
 
@@ -158,33 +169,22 @@ def run(
                 stack.enter_context(
                     McapRecorder(
                         mcap_path,
-                        model_xml=parts.model_xml,
                         metadata=metadata(scn, kind),
                         attachments={
                             "model.xml": parts.model_xml.encode(),
                             "scenario.toml": (scenario_text or scn.to_toml()).encode(),
                             "scenario.resolved.toml": scn.to_toml().encode(),
                         },
-                        display_rate_hz=scn.output["display_rate_hz"],
-                        reference_path=parts.reference.path(scn.sim.duration),
+                        live=live_opts,
+                        **common,
                     )
                 )
             )
             files.append(mcap_path)
-        if live:
+        elif live_opts is not None:
             from wmr_mujoco.recording import LiveStreamer
 
-            recorders.append(
-                stack.enter_context(
-                    LiveStreamer(
-                        host=scn.output["live_host"],
-                        port=scn.output["live_port"],
-                        model_xml=parts.model_xml,
-                        display_rate_hz=scn.output["display_rate_hz"],
-                        reference_path=parts.reference.path(scn.sim.duration),
-                    )
-                )
-            )
+            recorders.append(stack.enter_context(LiveStreamer(live=live_opts, **common)))
         result = simulate(
             parts.plant,
             parts.controller,

@@ -1027,7 +1027,11 @@ class McapRecorder(_Publisher):
                 allow_overwrite=overwrite,
                 context=self._context,
                 writer_options=MCAPWriteOptions(
-                    compression=MCAPCompression.Zstd, chunk_size=chunk_size, profile=""
+                    compression=MCAPCompression.Zstd,
+                    chunk_size=chunk_size,
+                    # Compress on the recording thread: helper threads only contend with
+                    # the simulation for the cores (measured slightly faster, same size).
+                    compression_threads=0,
                 ),
             )
         except BaseException:

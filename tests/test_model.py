@@ -25,9 +25,9 @@ ODD = RobotParams(b=0.6, r=0.11, d=0.25, m_c=23.0, m_w=1.7, I_c=9.5, I_w=0.013, 
 def _body_inertia_in_body_frame(m: mujoco.MjModel, body: str) -> np.ndarray:
     """3x3 inertia of ``body`` about its CoM, in the body frame (undoing body_iquat)."""
     b = m.body(body)
-    rot = np.empty(9)
-    mujoco.mju_quat2Mat(rot, b.iquat)
-    rot = rot.reshape(3, 3)
+    flat = np.empty(9)
+    mujoco.mju_quat2Mat(flat, b.iquat)
+    rot = flat.reshape(3, 3)
     return rot @ np.diag(b.inertia) @ rot.T
 
 

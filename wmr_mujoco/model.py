@@ -449,6 +449,7 @@ def _paper_tau_d(t: float) -> tuple[float, float]:
 
 OPEN_LOOP_CASES: dict[str, tuple[InputFn, InputFn]] = {
     # name: (wheel torque tau(t), disturbance tau_d(t)), both (right, left) in N m.
+    "straight": (lambda t: (1.0, 1.0), _zero),
     "constant": (lambda t: (1.0, 0.5), _zero),
     "step": (lambda t: (0.5, 0.5) if t < 2.0 else (1.5, -0.5), _zero),
     "sinusoid": (lambda t: (2.0 * math.sin(t), 2.0 * math.cos(0.7 * t)), _zero),
@@ -596,9 +597,14 @@ def format_fidelity_table(rows: Sequence[FidelityRow]) -> str:
     )
     lines = [header, "-" * len(header)]
     for r in rows:
+        rel = (
+            f"{r.relative_position_error:.2%}"
+            if math.isfinite(r.relative_position_error)
+            else "n/a"
+        )
         lines.append(
             f"{r.case:<27} {r.caster + '/' + r.wheel:<13} {r.model:<15} {r.distance:7.3f} "
-            f"{r.position_error:9.2e} {r.relative_position_error:8.2%} {r.heading_error:8.1e} "
+            f"{r.position_error:9.2e} {rel:>8} {r.heading_error:8.1e} "
             f"{r.u_error:8.1e} {r.w_error:8.1e} {r.heading_ratio:9.4f} {r.lateral_slip:8.1e} "
             f"{r.lateral_slip_excess:8.1e}" + (f"  {r.warnings}" if r.warnings else "")
         )

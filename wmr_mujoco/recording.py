@@ -389,7 +389,11 @@ def parse_geometry(model_xml: str, *, d: float | None = None) -> RobotGeometry:
         for child in node.findall("default"):
             walk_defaults(child, own)
 
+    main_class = "main"
     for top in root.findall("default"):
+        # The top-level class applies to elements without a class, whatever its name
+        # (dm_control's exporter calls it "/").
+        main_class = top.get("class", "main")
         walk_defaults(top, {})
     materials = {
         m.get("name"): m.get("rgba")
@@ -484,26 +488,20 @@ def parse_geometry(model_xml: str, *, d: float | None = None) -> RobotGeometry:
         for site in body.findall("site"):
             if site.get("name") == "Pc" and frame == "base_link":
                 pc_local = vec3(attrs(site, cls).get("pos"))
-        loose_caster = [
-            g
-            for g in body.findall("geom")
-            if frame == "base_link" and "caster" in (g.get("name") or "")
-        ]
+        # A caster modelled as a chassis geom (not a body) gets a frame of its own, named
+        # after the geom, so /tf shows it: base_link -> caster (or caster_front, ...).
         has_caster_body = any("caster" in (b.get("name") or "") for b in body.iter("body"))
         for g in body.findall("geom"):
-            if g in loose_caster and not has_caster_body:
+            gname = g.get("name") or ""
+            if frame != "base_link" or has_caster_body or "caster" not in gname:
+                add_geom(g, frame, cls)
                 continue
-            add_geom(g, frame, cls)
-        if loose_caster and not has_caster_body:
-            # A caster modelled as a chassis geom gets its own frame, so /tf names it.
-            centre = vec3(attrs(loose_caster[0], cls).get("pos"))
-            frames.append(_Frame("caster", "base_link", centre, _IDENTITY))
-            for g in loose_caster:
-                gpos = vec3(attrs(g, cls).get("pos"))
-                local = ET.Element("geom", {**attrs(g, cls)})
-                local.set("pos", " ".join(repr(p - c) for p, c in zip(gpos, centre, strict=True)))
-                local.attrib.pop("class", None)
-                add_geom(local, "caster", cls)
+            a = attrs(g, cls)
+            frames.append(_Frame(gname, "base_link", vec3(a.get("pos")), orientation(a)))
+            local = ET.Element("geom", a)  # same geom, at the origin of its frame
+            for key in ("pos", "quat", "euler", "axisangle", "zaxis", "class"):
+                local.attrib.pop(key, None)
+            add_geom(local, gname, cls)
         for child in body.findall("body"):
             name = child.get("name") or f"body{len(frames)}"
             a = attrs(child, cls)
@@ -517,7 +515,7 @@ def parse_geometry(model_xml: str, *, d: float | None = None) -> RobotGeometry:
             frames.append(_Frame(name, frame, vec3(a.get("pos")), orientation(a), wheel, axis))
             walk(child, name, cls)
 
-    walk(chassis, "base_link", chassis.get("childclass", "main"))
+    walk(chassis, "base_link", chassis.get("childclass", main_class))
     if d is not None:
         pc_local = (float(d), 0.0, 0.0 if pc_local is None else pc_local[2])
     if pc_local is None:

@@ -65,7 +65,10 @@ __all__ = [
     "LiveStreamer",
     "Log",
     "McapRecorder",
+    "RobotGeometry",
+    "layout_text",
     "load",
+    "parse_geometry",
     "recover",
     "write_layout",
 ]

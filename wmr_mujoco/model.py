@@ -81,7 +81,15 @@ _XML_PRECISION = 17  # digits: the XML round-trips float64 exactly (mass propert
 
 @dataclass(frozen=True)
 class ContactSettings:
-    """Contact and solver settings of the model (chosen by measurement, see module doc).
+    """Contact and solver settings of the model, chosen by measurement.
+
+    ``scripts/model_fidelity.py --sweep`` (nominal robot, 7 open-loop cases, 10 s, dt = 1 ms)
+    gives the largest Pc position discrepancy from ``physical_wheels`` relative to the
+    distance travelled: chosen 1.05e-3; RK4 2.1e-3 (and twice the cost); solref of 5 or
+    20 steps 4.1e-3 / 1.9e-2 (a softer contact lets the wheels creep sideways); pyramidal
+    cone 1.3e-2; impratio 1 1.3e-3, 100 1.03e-3; noslip 10 iterations 1.02e-3 (no gain:
+    the remaining error is the first-order time discretization, not slip). The contact
+    time constant is the smallest MuJoCo allows (2 steps), so it scales with the step.
 
     Attributes:
         integrator: MuJoCo integrator name.

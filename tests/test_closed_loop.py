@@ -282,8 +282,10 @@ def test_same_seed_same_numbers_and_other_seed_differs():
         "sim.sensor.pose_noise=[0.001, 0.001, 0.002]",
         "sim.sensor.velocity_noise=[0.005, 0.005]",
     ]
-    runs = [runner.run(scenario.load("paper-disturbance", [*sets, f"sim.seed={s}"])).result
-            for s in (7, 7, 8)]
+    runs = [
+        runner.run(scenario.load("paper-disturbance", [*sets, f"sim.seed={s}"])).result
+        for s in (7, 7, 8)
+    ]
     for name in runs[0].signals:
         assert np.array_equal(runs[0].signals[name], runs[1].signals[name]), name
     assert not np.array_equal(runs[0].tau, runs[2].tau)

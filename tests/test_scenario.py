@@ -91,7 +91,10 @@ def test_resolved_toml_round_trips():
         (["sim.control_dt=0.0015"], "sim.control_dt"),
         (["sim.duration=0.0005"], "sim.duration"),
         (["controller.model=exact"], "controller.model: expected one of"),
-        (["controller.torque.K=[1, 2, 3]"], "controller.torque.K: expected a number or a list of 2"),
+        (
+            ["controller.torque.K=[1, 2, 3]"],
+            "controller.torque.K: expected a number or a list of 2",
+        ),
         (["controller.kinematic.d_hat_law=printd"], "did you mean 'printed'"),
         (["sim.seed=1.5"], "sim.seed: expected an integer"),
         (["output.plots=3"], "output.plots: expected true or false"),
@@ -111,7 +114,7 @@ def test_bad_values_are_rejected_naming_the_key(sets, message):
 
 def test_malformed_toml_names_file_and_line(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[robot]\nm_c = 30\nI_c = = 3\n')
+    bad.write_text("[robot]\nm_c = 30\nI_c = = 3\n")
     with pytest.raises(ScenarioError) as info:
         scenario.load(str(bad))
     assert str(bad) in str(info.value) and "line 3" in str(info.value)
@@ -177,9 +180,12 @@ def test_cli_run_writes_summary_and_never_overwrites(tmp_path):
     assert first.returncode == 0, first.stderr
     assert second.returncode == 0, second.stderr
     runs = sorted((tmp_path / "runs").iterdir())
-    assert [r.name for r in runs] == ["paper-disturbance-mujoco-001", "paper-disturbance-mujoco-002"]
+    assert [r.name for r in runs] == [
+        "paper-disturbance-mujoco-001",
+        "paper-disturbance-mujoco-002",
+    ]
     summary = json.loads((runs[0] / "summary.json").read_text())
-    assert SUMMARY_KEYS <= set(summary)
+    assert set(summary) >= SUMMARY_KEYS
     assert summary["diverged"] is False and summary["duration_s"] == pytest.approx(2.0)
     assert "position error RMS" in first.stdout  # the summary table
     # --out refuses a non-empty folder
@@ -189,8 +195,10 @@ def test_cli_run_writes_summary_and_never_overwrites(tmp_path):
 
 def test_cli_diverged_run_exits_1_and_keeps_summary(tmp_path):
     out = tmp_path / "div"
-    proc = run_cli("run", "paper-disturbance", "--plant", "analytic", "--set", "sim.duration=3",
-                   "--set", "controller.torque.realisation=naive", "--no-plots", "--out", str(out))  # fmt: skip
+    proc = run_cli(
+        "run", "paper-disturbance", "--plant", "analytic", "--set", "sim.duration=3",
+        "--set", "controller.torque.realisation=naive", "--no-plots", "--out", str(out),
+    )  # fmt: skip
     assert proc.returncode == 1, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["diverged"] is True and summary["divergence_reason"]
@@ -214,7 +222,7 @@ def test_every_bundled_scenario_runs_briefly_with_a_complete_finite_summary(name
     scn = scenario.load(name, ["sim.duration=3"])
     outcome = runner.run(scn, plant=plant)
     s = outcome.summary
-    assert SUMMARY_KEYS <= set(s)
+    assert set(s) >= SUMMARY_KEYS
     assert s["diverged"] is False
     for key in SUMMARY_KEYS - {"scenario", "plant", "divergence_reason", "diverged"}:
         value = s[key]
@@ -224,7 +232,9 @@ def test_every_bundled_scenario_runs_briefly_with_a_complete_finite_summary(name
 
 
 def test_python_api_main_returns_exit_code(tmp_path, capsys):
-    code = main(["run", "paper-nominal", "--plant", "analytic", "--set", "sim.duration=1",
-                 "--no-plots", "--set", "output.log=false", "--out", str(tmp_path / "o")])  # fmt: skip
+    code = main(
+        ["run", "paper-nominal", "--plant", "analytic", "--set", "sim.duration=1",
+         "--no-plots", "--set", "output.log=false", "--out", str(tmp_path / "o")]
+    )  # fmt: skip
     assert code == 0
     assert "paper-nominal" in capsys.readouterr().out

@@ -10,6 +10,6 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 __version__ = "0.1.0"
 
-from wmr_mujoco.params import DYNAMIC_MODELS, DynamicModel, RobotParams  # noqa: E402
+from wmr_mujoco.params import DYNAMIC_MODELS, DynamicModel, RobotParams
 
 __all__ = ["DYNAMIC_MODELS", "DynamicModel", "RobotParams", "__version__"]

@@ -49,8 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("batch", help="sweep scenario keys (grid or Monte-Carlo)")
     p.add_argument("scenario")
-    p.add_argument("--vary", action="append", default=[], metavar="KEY=SPEC",
-                   help="START:STOP:N, v1,v2,..., uniform(A,B) or normal(MU,SIGMA)")
+    p.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=SPEC",
+        help="START:STOP:N, v1,v2,..., uniform(A,B) or normal(MU,SIGMA)",
+    )
     _add_set(p)
     p.add_argument("--samples", type=int, default=None, help="Monte-Carlo sample count")
     p.add_argument("--seed", type=int, default=0, help="batch seed")
@@ -112,9 +117,14 @@ SUMMARY_ROWS = (
 def print_summary(summary: dict[str, Any], file: Any = None) -> None:
     file = file or sys.stdout
     width = max(len(label) for _, label in SUMMARY_ROWS)
-    status = "DIVERGED: " + str(summary.get("divergence_reason")) if summary.get("diverged") else "ok"
-    print(f"{'scenario':<{width}}  {summary.get('scenario')} ({summary.get('plant')}, "
-          f"{_fmt(summary.get('duration_s'))} s simulated) {status}", file=file)
+    status = (
+        "DIVERGED: " + str(summary.get("divergence_reason")) if summary.get("diverged") else "ok"
+    )
+    print(
+        f"{'scenario':<{width}}  {summary.get('scenario')} ({summary.get('plant')}, "
+        f"{_fmt(summary.get('duration_s'))} s simulated) {status}",
+        file=file,
+    )
     for key, label in SUMMARY_ROWS:
         print(f"{label:<{width}}  {_fmt(summary.get(key))}", file=file)
 
@@ -127,12 +137,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         if out.exists() and any(out.iterdir()) and not args.force:
-            raise UserError(f"--out {out}: folder exists and is not empty (use --force or a new folder)")
+            raise UserError(
+                f"--out {out}: folder exists and is not empty (use --force or a new folder)"
+            )
     else:
         out = runner.default_out_dir(scn.name, plant)
     _, _, text = scenario.read_table(args.scenario)
-    outcome = runner.run(scn, out, plant=plant, plots=False if args.no_plots else None,
-                         live=args.live, progress=None, scenario_text=text)
+    outcome = runner.run(
+        scn,
+        out,
+        plant=plant,
+        plots=False if args.no_plots else None,
+        live=args.live,
+        progress=None,
+        scenario_text=text,
+    )
     print_summary(outcome.summary)
     print(f"outputs in {out}/")
     if outcome.result.interrupted:
@@ -149,11 +168,14 @@ def cmd_model(args: argparse.Namespace) -> int:
         key, _ = scenario.parse_set(item)
         if not key.startswith("robot."):
             raise UserError(f"--set {key}: `wmr model` takes only robot.* keys")
-    scn = scenario.from_table({}).with_overrides(dict(scenario.parse_set(s) for s in args.sets)) \
-        if args.sets else scenario.from_table({})
+    scn = (
+        scenario.from_table({}).with_overrides(dict(scenario.parse_set(s) for s in args.sets))
+        if args.sets
+        else scenario.from_table({})
+    )
     caster = args.caster or scn.caster
     wheel = args.wheel or scn.wheel
-    model_mod.write_model(args.output, scn.robot, caster=caster, wheel=wheel)
+    model_mod.write_model(args.output, scn.robot, caster=caster, wheel=wheel)  # type: ignore[arg-type]
     p = scn.robot
     print(f"wrote {args.output} (caster={caster}, wheel={wheel})")
     rows = [("m = m_c + 2 m_w (kg)", p.m), ("I about P0 (kg m^2), eq. 2", p.I)]

@@ -52,7 +52,8 @@ class ControlOutput:
 
     Attributes:
         tau: wheel torques to apply (N m).
-        tau_eq, tau_fb, tau_comp: the parts of ``tau`` (see :class:`~wmr_mujoco.torque.TorqueOutput`).
+        tau_eq, tau_fb, tau_comp: the parts of ``tau``
+            (see :class:`~wmr_mujoco.torque.TorqueOutput`).
         e: tracking errors ``(e1, e2, e3)`` of eq. 5.
         v_star, v_star_dot: velocity command of eq. 9 and its derivative.
         s: sliding surface of eq. 12.
@@ -286,5 +287,7 @@ def make_controller(spec: ControllerSpec) -> Controller:
         )
     controller = factory(spec)
     if not isinstance(controller, Controller):
-        raise TypeError(f"controller factory {spec.type!r} returned {controller!r}, not a Controller")
+        raise TypeError(
+            f"controller factory {spec.type!r} returned {controller!r}, not a Controller"
+        )
     return controller

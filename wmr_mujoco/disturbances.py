@@ -131,7 +131,7 @@ def make_disturbance(kind: str, *, seed: int = 0, **kwargs: object) -> Disturban
         if key in pairs and isinstance(val, (int, float)):
             val = (float(val), float(val))
         elif key in pairs and isinstance(val, (list, tuple)):
-            val = tuple(float(x) for x in val)  # type: ignore[union-attr]
+            val = tuple(float(x) for x in val)
         args[key] = val
     classes: dict[str, type] = {
         "sinusoid": Sinusoid,
@@ -144,6 +144,6 @@ def make_disturbance(kind: str, *, seed: int = 0, **kwargs: object) -> Disturban
     if kind not in classes:
         raise ValueError(f"unknown disturbance kind {kind!r}; expected one of {DISTURBANCE_KINDS}")
     try:
-        return classes[kind](**args)  # type: ignore[no-any-return]
+        return classes[kind](**args)
     except TypeError as exc:
         raise ValueError(f"disturbance {kind!r}: {exc}") from None

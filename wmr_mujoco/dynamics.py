@@ -24,7 +24,9 @@ Array = NDArray[np.float64]
 
 
 def kinematics(q: ArrayLike, v: ArrayLike, d: float) -> Array:
-    """Eq. 1: ``q' = S1(q) v`` for the pose ``q = (x, y, phi)`` of Pc, shapes ``(..., 3)``, ``(..., 2)``.
+    """Eq. 1: ``q' = S1(q) v`` for the pose ``q = (x, y, phi)`` of Pc.
+
+    Shapes: ``q`` ``(..., 3)``, ``v`` ``(..., 2)``, result ``(..., 3)``.
 
     ``x' = u cos(phi) - d w sin(phi)``, ``y' = u sin(phi) + d w cos(phi)``, ``phi' = w``.
     """
@@ -36,7 +38,7 @@ def kinematics(q: ArrayLike, v: ArrayLike, d: float) -> Array:
 
 
 def coriolis_force(v: ArrayLike, params: RobotParams, model: DynamicModel) -> Array:
-    """``C_v(q, q') v`` of eq. 2, shape ``(..., 2)``: ``m_c d [-w^2, u w]`` (zero if ``printed``)."""
+    """``C_v(q, q') v`` of eq. 2, shape ``(..., 2)``: ``m_c d [-w^2, u w]`` (0 if ``printed``)."""
     v = np.asarray(v, dtype=float)
     c = params.coriolis_coeff(model)
     u, w = v[..., 0], v[..., 1]
@@ -58,7 +60,7 @@ def acceleration(
     B = params.B()
     force = (np.asarray(tau, dtype=float) + np.asarray(tau_d, dtype=float)) @ B.T
     force = force - coriolis_force(v, params, model)
-    return force / np.diag(M)  # M is diagonal in every model
+    return np.asarray(force / np.diag(M), dtype=np.float64)  # M is diagonal in every model
 
 
 def inverse_dynamics(
@@ -70,7 +72,8 @@ def inverse_dynamics(
     """Eq. 2 solved for the wheel torques: ``tau = B^{-1} (M v' + C(v) v)``, shape ``(..., 2)``."""
     M = params.M(model)
     generalized = np.asarray(v_dot, dtype=float) * np.diag(M) + coriolis_force(v, params, model)
-    return np.linalg.solve(params.B(), generalized[..., None])[..., 0]
+    tau = np.linalg.solve(params.B(), generalized[..., None])[..., 0]
+    return np.asarray(tau, dtype=np.float64)
 
 
 def uncertainty(
@@ -193,7 +196,7 @@ def simulate(
             dists[k] = disturbance(t)
         x = rk4_step(x, taus[k], dists[k], dt, params, model)
         states[k + 1] = x
-    return Trajectory(np.arange(n_steps + 1) * dt, states, taus, dists)
+    return Trajectory(np.arange(n_steps + 1, dtype=np.float64) * dt, states, taus, dists)
 
 
 class ScalarModel:
@@ -222,9 +225,7 @@ class ScalarModel:
         self.b = params.b
         self.r = params.r
 
-    def acceleration(
-        self, u: float, w: float, tau_r: float, tau_l: float
-    ) -> tuple[float, float]:
+    def acceleration(self, u: float, w: float, tau_r: float, tau_l: float) -> tuple[float, float]:
         """``v' = M^{-1} (B tau - C(v) v)`` for total wheel torques ``tau`` (N m)."""
         f = (tau_r + tau_l) / self.r + self.c * w * w
         n = self.b * (tau_r - tau_l) / self.r - self.c * u * w

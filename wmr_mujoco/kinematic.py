@@ -1,4 +1,4 @@
-"""Adaptive kinematic (velocity) loop: tracking errors (eqs. 5-6), command (eq. 9), ``d_hat`` (eq. 10).
+"""Adaptive kinematic (velocity) loop: errors (eqs. 5-6), command (eq. 9), ``d_hat`` (eq. 10).
 
 The kinematic loop turns the measured pose of Pc and the reference robot into a velocity
 command ``v* = (u*, w*)`` for the torque loop, estimating the CoM offset ``d`` on the way.
@@ -45,7 +45,7 @@ def tracking_error(
 def error_rate(
     e: tuple[float, float, float], u: float, w: float, u_r: float, w_r: float, d: float
 ) -> tuple[float, float, float]:
-    """Eq. 6: ``e'`` for robot velocity ``(u, w)``, reference velocity ``(u_r, w_r)`` and offset ``d``."""
+    """Eq. 6: ``e'`` for robot velocity ``(u, w)``, reference ``(u_r, w_r)`` and offset ``d``."""
     e1, e2, e3 = e
     c3, s3 = math.cos(e3), math.sin(e3)
     return (

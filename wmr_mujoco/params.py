@@ -95,7 +95,7 @@ class RobotParams:
 
     def E1(self, model: DynamicModel = "physical_wheels") -> NDArray[np.float64]:
         """``E1 = M_v^{-1} B_v`` of eq. 3, shape ``(2, 2)``."""
-        return np.linalg.solve(self.M(model), self.B())
+        return np.asarray(np.linalg.solve(self.M(model), self.B()), dtype=np.float64)
 
     def coriolis_coeff(self, model: DynamicModel = "physical_wheels") -> float:
         """Coefficient ``c`` of ``C(v) v = c [-w^2, u w]`` (kg m); zero for ``printed``."""

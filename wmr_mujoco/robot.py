@@ -141,6 +141,9 @@ class Robot:
         """``(x, y, phi)``, shape ``(3,)``: world x, y of Pc (m) and the unwrapped yaw (rad)."""
         i = self._qpos_root
         hx, hy, _ = self._heading()
+        # Unwrap against the last reading, so that callers stepping MuJoCo themselves
+        # (e.g. MuJoCo's control callback) see a continuous heading too.
+        self._phi += _wrap(self._yaw() - self._phi)
         return np.array(
             [self.data.qpos[i] + self.d * hx, self.data.qpos[i + 1] + self.d * hy, self._phi]
         )

@@ -88,8 +88,12 @@ def metadata(scn: Scenario, plant: str) -> dict[str, dict[str, str]]:
 
     c = scn.controller
     return {
-        "scenario": {"name": scn.name, "description": scn.description, "plant": plant,
-                     "toml": scn.to_toml()},
+        "scenario": {
+            "name": scn.name,
+            "description": scn.description,
+            "plant": plant,
+            "toml": scn.to_toml(),
+        },
         "robot": {k: repr(v) for k, v in scn.robot.as_dict().items()},
         "controller": {
             "type": c.type,
@@ -98,10 +102,17 @@ def metadata(scn: Scenario, plant: str) -> dict[str, dict[str, str]]:
             **{f"kinematic.{k}": repr(v) for k, v in vars(c.kinematic).items()},
             **{f"torque.{k}": repr(v) for k, v in vars(c.torque).items()},
         },
-        "sim": {"seed": str(scn.sim.seed), "dt": repr(scn.sim.dt),
-                "control_dt": repr(scn.sim.control_dt), "duration": repr(scn.sim.duration)},
-        "versions": {"wmr-mujoco": __version__, "mujoco": version("mujoco"),
-                     "numpy": version("numpy")},
+        "sim": {
+            "seed": str(scn.sim.seed),
+            "dt": repr(scn.sim.dt),
+            "control_dt": repr(scn.sim.control_dt),
+            "duration": repr(scn.sim.duration),
+        },
+        "versions": {
+            "wmr-mujoco": __version__,
+            "mujoco": version("mujoco"),
+            "numpy": version("numpy"),
+        },
     }
 
 

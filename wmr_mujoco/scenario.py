@@ -62,7 +62,9 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def number(lo: float | None = None, *, lo_open: bool = False, hi: float | None = None) -> Callable[[str, Any], float]:
+def number(
+    lo: float | None = None, *, lo_open: bool = False, hi: float | None = None
+) -> Callable[[str, Any], float]:
     def check(key: str, v: Any) -> float:
         if not _is_number(v):
             raise ScenarioError(f"{key}: expected a number, got {v!r}")
@@ -89,7 +91,9 @@ def integer(lo: int | None = None) -> Callable[[str, Any], int]:
     return check
 
 
-def vector(n: int, lo: float | None = None, *, lo_open: bool = False, broadcast: bool = True) -> Callable[[str, Any], tuple[float, ...]]:
+def vector(
+    n: int, lo: float | None = None, *, lo_open: bool = False, broadcast: bool = True
+) -> Callable[[str, Any], tuple[float, ...]]:
     item = number(lo, lo_open=lo_open)
 
     def check(key: str, v: Any) -> tuple[float, ...]:
@@ -176,58 +180,116 @@ SCHEMA: Schema = {
     "description": Field("", "one-line description of the scenario", string),
     "robot": {
         **_param_fields("plant"),
-        "caster": Field("ball", "caster variant: ball (low-friction sphere) or swivel", choice(CASTERS)),
-        "wheel": Field("ideal", "wheel contact: ideal (one point) or wide (4 cm cylinder, unmodelled dynamics)", choice(WHEELS)),
+        "caster": Field(
+            "ball", "caster variant: ball (low-friction sphere) or swivel", choice(CASTERS)
+        ),
+        "wheel": Field(
+            "ideal",
+            "wheel contact: ideal (one point) or wide (4 cm cylinder, unmodelled dynamics)",
+            choice(WHEELS),
+        ),
     },
     "controller": {
-        "type": Field("asmc", "controller name: asmc, smc, smc_boundary, computed_torque or a plugin", string),
-        "model": Field("physical_wheels", "controller's dynamic model: printed, physical, physical_wheels", choice(DYNAMIC_MODELS)),
+        "type": Field(
+            "asmc", "controller name: asmc, smc, smc_boundary, computed_torque or a plugin", string
+        ),
+        "model": Field(
+            "physical_wheels",
+            "controller's dynamic model: printed, physical, physical_wheels",
+            choice(DYNAMIC_MODELS),
+        ),
         "nominal": _param_fields("controller's nominal model"),
         "kinematic": {
             "k1": Field(_K.k1, "gain k1 of eq. 9 (1/s)", _POS),
             "k2": Field(_K.k2, "gain k2 of eq. 9 (1/m)", _POS),
-            "d_hat_law": Field(_K.d_hat_law, "d_hat law of eq. 10: corrected (default), printed, fixed", choice(D_HAT_LAWS)),
+            "d_hat_law": Field(
+                _K.d_hat_law,
+                "d_hat law of eq. 10: corrected (default), printed, fixed",
+                choice(D_HAT_LAWS),
+            ),
             "d_hat0": Field(_K.d_hat0, "initial estimate of d (m)", number()),
         },
         "torque": {
-            "lam": Field(list(_T.lam), "Lambda of eq. 12, per channel u, w (1/s)", vector(2, 0.0, lo_open=True)),
+            "lam": Field(
+                list(_T.lam),
+                "Lambda of eq. 12, per channel u, w (1/s)",
+                vector(2, 0.0, lo_open=True),
+            ),
             "K": Field(list(_T.K), "K of eq. 21, per channel", vector(2, 0.0)),
             "K_d": Field(list(_T.K_d), "K_d of eq. 23, per channel", vector(2, 0.0, lo_open=True)),
-            "k_s": Field(list(_T.k_s), "switching gain of eq. 18 (smc, smc_boundary)", vector(2, 0.0)),
-            "boundary_layer": Field(list(_T.boundary_layer), "boundary layer width (smc_boundary)", vector(2, 0.0, lo_open=True)),
-            "realisation": Field(_T.realisation, "discrete realisation of the e_v'' term: implicit, drop, naive, filtered", choice(REALISATIONS)),
-            "filter_bandwidth": Field(_T.filter_bandwidth, "bandwidth of the filtered realisation (rad/s)", _POS),
+            "k_s": Field(
+                list(_T.k_s), "switching gain of eq. 18 (smc, smc_boundary)", vector(2, 0.0)
+            ),
+            "boundary_layer": Field(
+                list(_T.boundary_layer),
+                "boundary layer width (smc_boundary)",
+                vector(2, 0.0, lo_open=True),
+            ),
+            "realisation": Field(
+                _T.realisation,
+                "discrete realisation of the e_v'' term: implicit, drop, naive, filtered",
+                choice(REALISATIONS),
+            ),
+            "filter_bandwidth": Field(
+                _T.filter_bandwidth, "bandwidth of the filtered realisation (rad/s)", _POS
+            ),
             "kp": Field(list(_T.kp), "proportional gain of computed_torque (1/s)", vector(2, 0.0)),
             "ki": Field(list(_T.ki), "integral gain of computed_torque (1/s^2)", vector(2, 0.0)),
             "tau_max": Field(_T.tau_max, "torque saturation (N m); 0 = none", _NONNEG),
-            "tau_d_hat0": Field(list(_T.tau_d_hat0), "initial disturbance estimate (N m)", vector(2)),
+            "tau_d_hat0": Field(
+                list(_T.tau_d_hat0), "initial disturbance estimate (N m)", vector(2)
+            ),
         },
         "options": Field({}, "free-form options passed to plugin controllers", any_table),
     },
     "reference": {
-        "kind": Field("sinusoid", "reference path: " + ", ".join(ref_mod.REFERENCE_KINDS), choice(ref_mod.REFERENCE_KINDS)),
-        "phi0": Field("auto", "initial reference heading: auto, periodic, tangent or a number (rad)", heading),
+        "kind": Field(
+            "sinusoid",
+            "reference path: " + ", ".join(ref_mod.REFERENCE_KINDS),
+            choice(ref_mod.REFERENCE_KINDS),
+        ),
+        "phi0": Field(
+            "auto", "initial reference heading: auto, periodic, tangent or a number (rad)", heading
+        ),
         # Kind-specific keys are checked against the path's own signature (see _check_reference).
     },
     "disturbance": {
         "scale": Field(1.0, "factor multiplying every disturbance term", _NONNEG),
-        "terms": Field([], "list of disturbance terms {kind = ..., ...}: sinusoid, constant, step, impulse, noise", lambda k, v: v),
+        "terms": Field(
+            [],
+            "list of disturbance terms {kind = ..., ...}: sinusoid, constant, step, impulse, noise",
+            lambda k, v: v,
+        ),
     },
     "sim": {
         "plant": Field("mujoco", "plant: mujoco or analytic", choice(PLANTS)),
-        "analytic_model": Field("physical_wheels", "dynamic model of the analytic plant", choice(DYNAMIC_MODELS)),
+        "analytic_model": Field(
+            "physical_wheels", "dynamic model of the analytic plant", choice(DYNAMIC_MODELS)
+        ),
         "duration": Field(_S.duration, "simulated time (s)", _POS),
         "dt": Field(_S.dt, "physics step (s)", number(0.0, lo_open=True, hi=0.1)),
         "control_dt": Field(_S.control_dt, "control period (s), a whole multiple of sim.dt", _POS),
-        "pose0": Field(list(_S.pose0), "initial pose of Pc (x, y, phi) (m, m, rad)", vector(3, broadcast=False)),
-        "v0": Field(list(_S.v0), "initial velocity (u, w) of P0 (m/s, rad/s)", vector(2, broadcast=False)),
-        "max_position_error": Field(_S.max_position_error, "divergence bound on the position error (m)", _POS),
+        "pose0": Field(
+            list(_S.pose0), "initial pose of Pc (x, y, phi) (m, m, rad)", vector(3, broadcast=False)
+        ),
+        "v0": Field(
+            list(_S.v0), "initial velocity (u, w) of P0 (m/s, rad/s)", vector(2, broadcast=False)
+        ),
+        "max_position_error": Field(
+            _S.max_position_error, "divergence bound on the position error (m)", _POS
+        ),
         "max_torque": Field(_S.max_torque, "divergence bound on |tau| (N m)", _POS),
         "seed": Field(_S.seed, "seed of everything random in the run", integer(0)),
         "sensor": {
-            "pose_noise": Field(list(_SENS.pose_noise), "std of measured (x, y, phi)", vector(3, 0.0)),
-            "velocity_noise": Field(list(_SENS.velocity_noise), "std of measured (u, w)", vector(2, 0.0)),
-            "delay": Field(_SENS.delay, "measurement delay (s), whole multiple of sim.control_dt", _NONNEG),
+            "pose_noise": Field(
+                list(_SENS.pose_noise), "std of measured (x, y, phi)", vector(3, 0.0)
+            ),
+            "velocity_noise": Field(
+                list(_SENS.velocity_noise), "std of measured (u, w)", vector(2, 0.0)
+            ),
+            "delay": Field(
+                _SENS.delay, "measurement delay (s), whole multiple of sim.control_dt", _NONNEG
+            ),
         },
     },
     "output": {
@@ -370,7 +432,9 @@ def parse_set(item: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         if any(c in raw for c in "[]{}\"'=,"):
-            raise ScenarioError(f"--set {key}: cannot parse value {raw!r} (use TOML syntax)") from None
+            raise ScenarioError(
+                f"--set {key}: cannot parse value {raw!r} (use TOML syntax)"
+            ) from None
         value = raw  # a bare word: a string, e.g. controller.type=smc
     return key, value
 
@@ -408,7 +472,9 @@ def _signature_keys(fn: Callable[..., Any]) -> dict[str, inspect.Parameter]:
     }
 
 
-def _check_options(prefix: str, options: dict[str, Any], fn: Callable[..., Any], skip: set[str]) -> dict[str, Any]:
+def _check_options(
+    prefix: str, options: dict[str, Any], fn: Callable[..., Any], skip: set[str]
+) -> dict[str, Any]:
     allowed = {k: p for k, p in _signature_keys(fn).items() if k not in skip}
     clean: dict[str, Any] = {}
     for key, value in options.items():
@@ -460,7 +526,12 @@ def from_table(raw: Mapping[str, Any], *, name: str = "scenario") -> Scenario:
 
     # disturbance: scale and a list of terms
     terms_raw = dist_raw.get("terms", [])
-    _validate({k: v for k, v in dist_raw.items() if k != "terms"}, SCHEMA["disturbance"], "disturbance.", table["disturbance"])
+    _validate(
+        {k: v for k, v in dist_raw.items() if k != "terms"},
+        SCHEMA["disturbance"],
+        "disturbance.",
+        table["disturbance"],
+    )
     if not isinstance(terms_raw, list):
         raise ScenarioError(f"disturbance.terms: expected a list of tables, got {terms_raw!r}")
     terms: list[dict[str, Any]] = []
@@ -490,12 +561,15 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
 
     robot = params(table["robot"], "robot")
     c = table["controller"]
+    torque_opts: dict[str, Any] = {
+        k: tuple(v) if isinstance(v, list) else v for k, v in c["torque"].items()
+    }
     spec = ControllerSpec(
         type=c["type"],
         model=c["model"],
         nominal=params(c["nominal"], "controller.nominal"),
         kinematic=KinematicGains(**c["kinematic"]),
-        torque=TorqueGains(**{k: tuple(v) if isinstance(v, list) else v for k, v in c["torque"].items()}),
+        torque=TorqueGains(**torque_opts),
         options=dict(c["options"]),
     )
     known = available_controllers()
@@ -507,16 +581,16 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
         )
     s = table["sim"]
     sensor = SensorOptions(
-        pose_noise=tuple(s["sensor"]["pose_noise"]),  # type: ignore[arg-type]
-        velocity_noise=tuple(s["sensor"]["velocity_noise"]),  # type: ignore[arg-type]
+        pose_noise=tuple(s["sensor"]["pose_noise"]),
+        velocity_noise=tuple(s["sensor"]["velocity_noise"]),
         delay=s["sensor"]["delay"],
     )
     sim = SimOptions(
         duration=s["duration"],
         dt=s["dt"],
         control_dt=s["control_dt"],
-        pose0=tuple(s["pose0"]),  # type: ignore[arg-type]
-        v0=tuple(s["v0"]),  # type: ignore[arg-type]
+        pose0=tuple(s["pose0"]),
+        v0=tuple(s["v0"]),
         max_position_error=s["max_position_error"],
         max_torque=s["max_torque"],
         seed=s["seed"],
@@ -536,7 +610,9 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
     r = table["reference"]
-    ref = ReferenceSpec(r["kind"], r["phi0"], {k: v for k, v in r.items() if k not in ("kind", "phi0")})
+    ref = ReferenceSpec(
+        r["kind"], r["phi0"], {k: v for k, v in r.items() if k not in ("kind", "phi0")}
+    )
     try:  # build once so that bad path options fail here, naming the section
         ref_mod.make_reference(ref.kind, d=robot.d, phi0=ref.phi0, **ref.options)
     except (ValueError, TypeError) as exc:

@@ -232,7 +232,7 @@ class SimResult:
     def __getattr__(self, name: str) -> Array:
         signals = self.__dict__.get("signals", {})
         if name in signals:
-            return signals[name]  # type: ignore[no-any-return]
+            return signals[name]
         raise AttributeError(name)
 
     def __len__(self) -> int:
@@ -267,7 +267,9 @@ def simulate(
         progress: show a tqdm progress bar (``None``: only on a terminal).
     """
     if abs(plant.timestep - options.dt) > 1e-12:
-        raise ValueError(f"sim.dt = {options.dt} differs from the plant's timestep {plant.timestep}")
+        raise ValueError(
+            f"sim.dt = {options.dt} differs from the plant's timestep {plant.timestep}"
+        )
     substeps = options.substeps()
     n_steps = options.n_steps()
     control_dt = options.control_dt
@@ -291,8 +293,13 @@ def simulate(
     if progress is not False:
         from tqdm import tqdm
 
-        bar = tqdm(total=n_steps, unit="step", disable=None if progress is None else False,
-                   desc=f"{plant_name}", leave=False)
+        bar = tqdm(
+            total=n_steps,
+            unit="step",
+            disable=None if progress is None else False,
+            desc=f"{plant_name}",
+            leave=False,
+        )
     update_every = max(1, n_steps // 200)
 
     diverged = False
@@ -394,9 +401,11 @@ def _check(st: PlantState, ref: Any, tau: Pair, options: SimOptions) -> str | No
         return "non-finite state or torque"
     err = math.hypot(st.pose[0] - float(ref.q[0]), st.pose[1] - float(ref.q[1]))
     if err > options.max_position_error:
-        return f"position error {err:.3g} m exceeds sim.max_position_error = {options.max_position_error} m"
+        bound = options.max_position_error
+        return f"position error {err:.3g} m exceeds sim.max_position_error = {bound} m"
     if max(abs(tau[0]), abs(tau[1])) > options.max_torque:
-        return f"torque {max(abs(tau[0]), abs(tau[1])):.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
+        peak = max(abs(tau[0]), abs(tau[1]))
+        return f"torque {peak:.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
     return None
 
 
@@ -418,8 +427,10 @@ def summarize(result: SimResult) -> dict[str, Any]:
     """Summary metrics (DESIGN.md "Run outputs"); "last10s" is the final 10 s simulated."""
     t = result.t
     n = len(t)
-    t_end = result.options.duration if not (result.diverged or result.interrupted) else (
-        float(t[-1]) + result.options.control_dt if n else 0.0
+    t_end = (
+        result.options.duration
+        if not (result.diverged or result.interrupted)
+        else (float(t[-1]) + result.options.control_dt if n else 0.0)
     )
     last = t >= t_end - 10.0 - 1e-9
     pos_err = np.hypot(*(result.pose[:, :2] - result.q_r[:, :2]).T) if n else np.empty(0)

@@ -171,9 +171,13 @@ class SlidingModeTorqueController:
         u, w = v
         ev = (v_star[0] - u, v_star[1] - w)
         g = v_star_dot
-        comp = nom.e1(-self.tau_d_hat[0], -self.tau_d_hat[1]) if self.estimate_disturbance else (
-            0.0,
-            0.0,
+        comp = (
+            nom.e1(-self.tau_d_hat[0], -self.tau_d_hat[1])
+            if self.estimate_disturbance
+            else (
+                0.0,
+                0.0,
+            )
         )
         if self._first:
             # The robot is taken to have been at rest (or at constant velocity) before t = 0.

@@ -161,6 +161,18 @@ def test_heading_unwraps_through_several_turns() -> None:
     assert math.isclose(math.sin(phis[-1]), xmat[3], abs_tol=1e-9)
 
 
+def test_heading_unwraps_when_stepped_by_other_code() -> None:
+    """A control callback or viewer steps MuJoCo directly; pose() must still unwrap."""
+    robot = Robot(build_model(PAPER.replace(d=0.0)), d=0.0)
+    robot.reset((0, 0, 3.0), (0.0, 3.0))
+    phis = []
+    for _ in range(400):
+        mujoco.mj_step(robot.model, robot.data, 10)
+        phis.append(robot.pose()[2])
+    assert np.all(np.diff(phis) > 0)
+    assert phis[-1] > 3.0 + 2 * math.pi
+
+
 def test_set_disturbance_lands_on_the_wheel_dofs(model: mujoco.MjModel) -> None:
     robot = Robot(model, d=PAPER.d)
     robot.reset()

@@ -42,8 +42,10 @@ class Robot:
         data: its data; a fresh ``MjData`` if omitted.
         d: the CoM offset (m) the model was built with, to place Pc relative to P0.
 
-    The heading ``phi`` is unwrapped (continuous): each :meth:`step` call assumes the
-    robot turns by less than pi between two calls (a control period, not a whole run).
+    The heading ``phi`` is unwrapped (continuous): it is tracked at every :meth:`pose` and
+    :meth:`step` call, so it stays continuous if the robot turns by less than pi between
+    two such calls (a control period, not a whole run), also when MuJoCo is stepped by
+    other code (a viewer, ``mj_step`` with a control callback that calls :meth:`pose`).
     """
 
     def __init__(

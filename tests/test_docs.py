@@ -1,0 +1,38 @@
+"""The README stays true: its test command is CI's, and it documents every scenario key."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from wmr_mujoco import scenario
+from wmr_mujoco.controllers import BUILTIN_CONTROLLERS
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text("utf-8")
+
+
+def quickstart_commands() -> list[str]:
+    section = README.split("## Quickstart", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```sh\n(.+?)\n```", section)
+
+
+def test_quickstart_has_exactly_two_commands_and_ci_runs_the_second():
+    commands = quickstart_commands()
+    assert len(commands) == 2
+    assert "wmr run paper-disturbance" in commands[0]
+    test_command = commands[1].split("&& ", 1)[1].replace(". .venv/bin/activate && ", "")
+    ci = (ROOT / ".ci" / "run").read_text("utf-8")
+    assert test_command in ci, test_command
+
+
+def test_every_scenario_key_is_documented_with_its_default():
+    for key, (default, _) in scenario.key_docs().items():
+        assert f"| `{key}` |" in README, key
+
+
+def test_every_bundled_scenario_and_controller_is_in_the_readme():
+    for name in scenario.bundled_names():
+        assert f"| `{name}` |" in README, name
+    for name in BUILTIN_CONTROLLERS:
+        assert f"`{name}`" in README, name

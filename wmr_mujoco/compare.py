@@ -1,0 +1,655 @@
+"""Compare a logged run with the three analytic models (``wmr compare RUN.mcap --out DIR``).
+
+Everything is taken from the log alone: the plant's parameters and the rest of the
+scenario come from the resolved scenario TOML in the log's ``scenario`` metadata record
+(the ``robot`` record must agree with it), never from the current defaults, so a log of
+a heavier robot is judged against that robot.
+
+Three questions, for each dynamic model of NOTES.md item 4 (``printed``, ``physical``,
+``physical_wheels``):
+
+(a) **One-step residual of eq. 2.** The measured acceleration is the forward difference
+    ``(v[k+1] - v[k]) / T`` over one control period ``T`` (the torque is held over exactly
+    that period); the prediction is eq. 2, ``v' = M^{-1} (B (tau + tau_d) - C(v) v)``, at the
+    logged ``v[k]``, ``tau[k]``, ``tau_d[k]``. The two differ by ``O(T |v''|)`` even for a
+    perfect model, which is far below the model errors measured here. Reported per channel
+    ``(u', w')``: RMS, max, and the RMS normalised by the RMS of the measured acceleration.
+    Statistics are given over all steps and over the *rolling* steps only: a step where a
+    driven wheel slips lengthwise (``|r omega - (u +- b w)| > SLIP_THRESHOLD``, from the
+    logged wheel speeds) violates the rolling constraint that all three models assume;
+    with the paper's gains the start-up torque spins a wheel for a few tens of ms.
+(b) **Open-loop drift.** From the logged state at the start of each window (windows of
+    ``windows`` seconds tiling the log), each model is integrated with RK4 at the physics
+    step, the logged torques held per control step and ``tau_d`` per physics step (the
+    logged value when the control and physics steps coincide, else the scenario's
+    disturbance re-evaluated). Reported: position (of Pc), heading and velocity errors at
+    the window end, statistics over the windows.
+(c) **Closed loop.** The logged scenario re-run on the analytic plant with that model
+    (``sim.analytic_model``) against the logged trajectory: RMS and max distance between the
+    two Pc paths at equal times, and the difference of the summary metrics (analytic minus
+    logged).
+
+Plus eqs. 16-17: ``delta = Delta E1 (tau + tau_d)`` with ``Delta E1 = E1(plant) - E1(nominal)``
+in the controller's dynamic model, and the lumped uncertainty the controller actually
+faces, ``v'_measured - E1(nominal) (tau + tau_d)`` (it also holds the Coriolis term and any
+model-structure error the eq. 16 form leaves out).
+
+Outputs: ``DIR/compare.json`` (structure in :func:`compare_log`), ``DIR/residual_<model>.png``,
+``DIR/drift.png``, ``DIR/closed_loop.png``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+from wmr_mujoco import dynamics
+from wmr_mujoco.params import DYNAMIC_MODELS, DynamicModel, RobotParams
+from wmr_mujoco.recording import Log, load
+from wmr_mujoco.scenario import Scenario, from_table
+from wmr_mujoco.sim import SimResult, summarize
+
+__all__ = [
+    "SLIP_THRESHOLD",
+    "SUMMARY_METRICS",
+    "LoggedRun",
+    "closed_loop",
+    "compare_log",
+    "logged_run",
+    "one_step_residual",
+    "open_loop_drift",
+    "uncertainty",
+    "wheel_slip",
+]
+
+Array = NDArray[np.float64]
+
+SLIP_THRESHOLD = 1e-3
+"""Longitudinal wheel slip (m/s) above which a step counts as not rolling.
+
+While rolling, the logged slip of the ideal wheel stays below about 2e-4 m/s; a spinning
+wheel slips by up to 1.5 m/s (measured on the paper scenarios)."""
+
+SUMMARY_METRICS: tuple[str, ...] = (
+    "position_error_rms_m",
+    "position_error_rms_last10s_m",
+    "heading_error_rms_last10s_rad",
+    "velocity_error_rms",
+    "tau_d_hat_error_rms_last10s_Nm",
+    "d_hat_final_m",
+    "torque_peak_Nm",
+    "chattering_index",
+)
+"""Summary metrics (DESIGN.md) whose closed-loop difference is reported."""
+
+_DPI = 120
+_COLOURS: dict[str, str] = {
+    "printed": "tab:red",
+    "physical": "tab:orange",
+    "physical_wheels": "tab:green",
+}
+
+
+# --------------------------------------------------------------------------- the log
+@dataclass(frozen=True)
+class LoggedRun:
+    """A log with the scenario it was run from, as :func:`compare_log` needs it.
+
+    Attributes:
+        path: the ``.mcap`` file.
+        scenario: the resolved scenario of the run (from the log's metadata).
+        plant: the plant that produced the log (``mujoco`` or ``analytic``).
+        signals: the logged :class:`~wmr_mujoco.signals.StepSignals` arrays, ``N`` steps.
+        complete: whether the log holds every planned control step (not diverged or cut).
+    """
+
+    path: Path
+    scenario: Scenario
+    plant: str
+    signals: dict[str, Array]
+    complete: bool
+
+    @property
+    def params(self) -> RobotParams:
+        """The plant's parameters (the logged ``robot.*``)."""
+        return self.scenario.robot
+
+    @property
+    def control_dt(self) -> float:
+        """Control period ``T`` (s)."""
+        return self.scenario.sim.control_dt
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return self.scenario.sim.substeps()
+
+    def __len__(self) -> int:
+        return len(self.signals["t"])
+
+
+def logged_run(log_or_path: Log | str | os.PathLike[str]) -> LoggedRun:
+    """Read a log and the resolved scenario stored in it.
+
+    Raises:
+        ValueError: the log holds no resolved scenario, or its ``robot`` metadata record
+            disagrees with the scenario (a log that does not explain itself).
+    """
+    log = log_or_path if isinstance(log_or_path, Log) else load(log_or_path)
+    meta = log.metadata.get("scenario", {})
+    text = meta.get("toml")
+    if text is None and "scenario.resolved.toml" in log.attachments:
+        text = log.attachments["scenario.resolved.toml"].decode("utf-8")
+    if text is None:
+        raise ValueError(f"{log.path}: no resolved scenario in the log's metadata")
+    scn = from_table(tomllib.loads(text), name=meta.get("name", log.path.stem))
+    robot_meta = log.metadata.get("robot", {})
+    for key, value in robot_meta.items():
+        logged = float(value)
+        if not math.isclose(logged, getattr(scn.robot, key), rel_tol=1e-12, abs_tol=0.0):
+            raise ValueError(
+                f"{log.path}: robot.{key} = {logged} in the metadata but "
+                f"{getattr(scn.robot, key)} in the resolved scenario"
+            )
+    sig = log.signals()
+    return LoggedRun(
+        path=log.path,
+        scenario=scn,
+        plant=meta.get("plant", scn.plant),
+        signals=sig,
+        complete=len(sig["t"]) >= scn.sim.n_steps(),
+    )
+
+
+# --------------------------------------------------------------------------- (a) residual
+def wheel_slip(sig: Mapping[str, Array], params: RobotParams) -> Array:
+    """Longitudinal slip of each driven wheel, ``r omega - (u +- b w)`` (m/s), shape ``(N, 2)``.
+
+    Zero while the wheel rolls (the constraint behind eq. 1 and ``B`` of eq. 2); right
+    wheel ``+ b w``, left ``- b w``.
+    """
+    v, ws = sig["v"], sig["wheel_speed"]
+    return np.stack(
+        [
+            params.r * ws[:, 0] - (v[:, 0] + params.b * v[:, 1]),
+            params.r * ws[:, 1] - (v[:, 0] - params.b * v[:, 1]),
+        ],
+        axis=1,
+    )
+
+
+def _stats(residual: Array, measured: Array) -> dict[str, Any]:
+    """RMS, max |.| and normalised RMS per channel of ``(n, 2)`` arrays."""
+    if len(residual) == 0:
+        nan = [math.nan, math.nan]
+        return {"n_steps": 0, "rms": nan, "max": nan, "normalised_rms": nan}
+    rms = np.sqrt(np.mean(residual**2, axis=0))
+    ref = np.sqrt(np.mean(measured**2, axis=0))
+    return {
+        "n_steps": len(residual),
+        "rms": rms.tolist(),
+        "max": np.max(np.abs(residual), axis=0).tolist(),
+        "normalised_rms": (rms / ref).tolist(),
+    }
+
+
+def one_step_residual(
+    sig: Mapping[str, Array],
+    params: RobotParams,
+    model: DynamicModel,
+    control_dt: float,
+) -> tuple[Array, Array, Array]:
+    """Measured and eq.-2-predicted accelerations of ``(u, w)`` over each control period.
+
+    Args:
+        sig: logged signals (``v`` ``(N, 2)`` m/s and rad/s, ``tau`` and ``tau_d`` ``(N, 2)`` N m).
+        params: the plant parameters to predict with.
+        model: the dynamic model of eq. 2.
+        control_dt: control period ``T`` (s).
+
+    Returns:
+        ``(measured, predicted, residual)``, each ``(N - 1, 2)`` in (m/s^2, rad/s^2):
+        ``measured[k] = (v[k+1] - v[k]) / T``, ``predicted[k] = v'(v[k], tau[k] + tau_d[k])``
+        by eq. 2, ``residual = measured - predicted``.
+    """
+    v = sig["v"]
+    measured = np.diff(v, axis=0) / control_dt
+    predicted = dynamics.acceleration(v[:-1], sig["tau"][:-1], sig["tau_d"][:-1], params, model)
+    return measured, predicted, measured - predicted
+
+
+def _rolling_steps(run: LoggedRun) -> NDArray[np.bool_]:
+    """Boolean ``(N - 1,)``: the control period k -> k+1 starts and ends rolling."""
+    slipping = np.max(np.abs(wheel_slip(run.signals, run.params)), axis=1) > SLIP_THRESHOLD
+    return np.asarray(~(slipping[:-1] | slipping[1:]), dtype=bool)
+
+
+def _residual_section(run: LoggedRun) -> tuple[dict[str, Any], dict[str, tuple[Array, ...]]]:
+    rolling = _rolling_steps(run)
+    section: dict[str, Any] = {}
+    series: dict[str, tuple[Array, ...]] = {}
+    for model in DYNAMIC_MODELS:
+        meas, pred, res = one_step_residual(run.signals, run.params, model, run.control_dt)
+        section[model] = {
+            "all": _stats(res, meas),
+            "rolling": _stats(res[rolling], meas[rolling]),
+        }
+        series[model] = (meas, pred, res)
+    return section, series
+
+
+def _best_model(one_step: Mapping[str, Any]) -> str:
+    """The model with the smallest mean normalised RMS over the rolling steps."""
+
+    def score(model: str) -> float:
+        values = one_step[model]["rolling"]["normalised_rms"]
+        mean = float(np.mean(values))
+        return mean if math.isfinite(mean) else math.inf
+
+    return min(DYNAMIC_MODELS, key=score)
+
+
+# --------------------------------------------------------------------------- (b) drift
+def _wrap(a: Array) -> Array:
+    """Angles wrapped to ``[-pi, pi)`` (rad)."""
+    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def _disturbance_per_substep(run: LoggedRun) -> Array:
+    """``tau_d`` at every physics step, shape ``(N, substeps, 2)`` (N m).
+
+    With one physics step per control period this is the logged ``tau_d``; otherwise the
+    runner changed ``tau_d`` inside the period, so it is re-evaluated from the logged
+    scenario (seeded like the run), and checked against the logged control-instant values.
+    """
+    sig = run.signals
+    n, sub = len(run), run.substeps
+    if sub == 1:
+        return np.asarray(sig["tau_d"][:, None, :], dtype=float)
+    from wmr_mujoco.runner import build_disturbance
+
+    disturbance = build_disturbance(run.scenario)
+    dt = run.scenario.sim.dt
+    out = np.empty((n, sub, 2))
+    for k, t in enumerate(sig["t"]):
+        for i in range(sub):
+            out[k, i] = disturbance(float(t) + i * dt)
+    if not np.allclose(out[:, 0], sig["tau_d"], rtol=0.0, atol=1e-9):
+        raise ValueError(f"{run.path}: the scenario's disturbance does not reproduce tau_d")
+    return out
+
+
+def open_loop_drift(
+    run: LoggedRun,
+    model: DynamicModel,
+    window: float,
+    *,
+    tau_d: Array | None = None,
+) -> dict[str, Any]:
+    """Errors of ``model`` integrated open loop over windows of ``window`` seconds.
+
+    Windows start at ``0, window, 2 window, ...`` at the logged state ``(pose of Pc, v)``
+    and end ``window`` seconds later at a logged state; all windows are integrated at
+    once (the analytic model broadcasts over a leading batch axis).
+
+    Returns:
+        ``{"window_s", "n_windows", "t_start": [...], "position_m", "heading_rad",
+        "u_m_s", "w_rad_s"}``; each error entry holds ``mean``, ``median``, ``rms``, ``max``
+        over the windows and ``values`` (one per window): position is the distance between
+        predicted and logged Pc, heading the wrapped difference, velocities signed
+        differences (predicted minus logged).
+    """
+    sig = run.signals
+    n_win_steps = round(window / run.control_dt)
+    if n_win_steps < 1 or abs(n_win_steps * run.control_dt - window) > 1e-9 * window:
+        raise ValueError(f"window {window} s is not a whole number of control periods")
+    starts = np.arange(0, len(run) - n_win_steps, n_win_steps)
+    result: dict[str, Any] = {"window_s": window, "n_windows": len(starts)}
+    if len(starts) == 0:
+        return result | {
+            "t_start": [],
+            "position_m": None,
+            "heading_rad": None,
+            "u_m_s": None,
+            "w_rad_s": None,
+        }
+    td = _disturbance_per_substep(run) if tau_d is None else tau_d
+    dt = run.scenario.sim.dt
+    x = np.concatenate([sig["pose"][starts], sig["v"][starts]], axis=1)
+    for j in range(n_win_steps):
+        k = starts + j
+        for i in range(run.substeps):
+            x = dynamics.rk4_step(x, sig["tau"][k], td[k, i], dt, run.params, model)
+    end = starts + n_win_steps
+    err = {
+        "position_m": np.hypot(*(x[:, :2] - sig["pose"][end, :2]).T),
+        "heading_rad": _wrap(x[:, 2] - sig["pose"][end, 2]),
+        "u_m_s": x[:, 3] - sig["v"][end, 0],
+        "w_rad_s": x[:, 4] - sig["v"][end, 1],
+    }
+    result["t_start"] = sig["t"][starts].tolist()
+    for key, values in err.items():
+        a = np.abs(values)
+        result[key] = {
+            "mean": float(np.mean(a)),
+            "median": float(np.median(a)),
+            "rms": float(np.sqrt(np.mean(values**2))),
+            "max": float(np.max(a)),
+            "values": values.tolist(),
+        }
+    return result
+
+
+# --------------------------------------------------------------------------- (c) closed loop
+def _logged_summary(run: LoggedRun) -> dict[str, Any]:
+    """The summary metrics of the logged run, recomputed from the log (no wall time)."""
+    result = SimResult(
+        signals=dict(run.signals),
+        diverged=not run.complete,
+        divergence_reason=None if run.complete else "log shorter than the scenario",
+        interrupted=False,
+        wall_time_s=math.nan,
+        options=run.scenario.sim,
+        plant=run.plant,
+    )
+    return {"scenario": run.scenario.name, **summarize(result)}
+
+
+def _difference(a: Any, b: Any) -> Any:
+    """``a - b`` for numbers, lists and dicts of numbers (None where either is missing)."""
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        return {k: _difference(a[k], b.get(k)) for k in a}
+    if isinstance(a, Sequence) and isinstance(b, Sequence) and not isinstance(a, str):
+        return [_difference(x, y) for x, y in zip(a, b, strict=True)]
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return float(a) - float(b)
+    return None
+
+
+def closed_loop(run: LoggedRun, model: DynamicModel) -> dict[str, Any]:
+    """Re-run the logged scenario on the analytic plant with ``model`` and compare.
+
+    The run covers as many control steps as the log (``sim.duration`` is set to the logged
+    length); same controller, reference, disturbance and initial state.
+
+    Returns:
+        ``{"position_difference_rms_m", "position_difference_max_m",
+        "heading_difference_rms_rad", "velocity_difference_rms" ({"u", "w"}),
+        "summary" (the analytic run's), "summary_difference" (analytic minus logged, the
+        metrics of SUMMARY_METRICS), "pose" (the analytic Pc path, for plotting)}``.
+    """
+    from wmr_mujoco.runner import run as run_scenario
+
+    duration = len(run) * run.control_dt
+    scn = run.scenario.with_overrides({"sim.analytic_model": model, "sim.duration": duration})
+    outcome = run_scenario(scn, plant="analytic", log=False, plots=False)
+    res = outcome.result
+    n = min(len(res), len(run))
+    logged = run.signals
+    dpos = np.hypot(*(res.pose[:n, :2] - logged["pose"][:n, :2]).T)
+    dhead = _wrap(res.pose[:n, 2] - logged["pose"][:n, 2])
+    dv = res.v[:n] - logged["v"][:n]
+    summary = outcome.summary
+    mine = _logged_summary(run)
+    return {
+        "n_steps": n,
+        "analytic_diverged": bool(res.diverged),
+        "position_difference_rms_m": float(np.sqrt(np.mean(dpos**2))),
+        "position_difference_max_m": float(np.max(dpos)),
+        "heading_difference_rms_rad": float(np.sqrt(np.mean(dhead**2))),
+        "velocity_difference_rms": dict(
+            zip(("u", "w"), np.sqrt(np.mean(dv**2, axis=0)).tolist(), strict=True)
+        ),
+        "summary": summary,
+        "summary_difference": {
+            k: _difference(summary.get(k), mine.get(k)) for k in SUMMARY_METRICS
+        },
+        "pose": res.pose[:n],
+        "t": res.t[:n],
+    }
+
+
+# --------------------------------------------------------------------------- eqs. 16-17
+def uncertainty(run: LoggedRun) -> dict[str, Any]:
+    """Eq. 17 for the controller's nominal model against the plant, and the lumped term.
+
+    ``delta = (E1(plant) - E1(nominal)) (tau + tau_d)`` with ``E1`` of the controller's
+    dynamic model (eq. 17); ``lumped = v'_measured - E1(nominal) (tau + tau_d)``, what eq. 16
+    calls ``delta`` when the plant is taken as it is (Coriolis term, model structure,
+    contact effects included). RMS and max per channel (m/s^2, rad/s^2), and the RMS of
+    ``E1(nominal) tau_d`` for scale.
+    """
+    sig = run.signals
+    spec = run.scenario.controller
+    model: DynamicModel = spec.model
+    nominal = spec.nominal
+    total = sig["tau"][:-1] + sig["tau_d"][:-1]
+    delta = dynamics.uncertainty(sig["tau"][:-1], sig["tau_d"][:-1], run.params, nominal, model)
+    measured = np.diff(sig["v"], axis=0) / run.control_dt
+    lumped = measured - total @ nominal.E1(model).T
+    rolling = _rolling_steps(run)
+    scale = sig["tau_d"][:-1] @ nominal.E1(model).T
+
+    def rms(a: Array) -> list[float]:
+        return np.sqrt(np.mean(a**2, axis=0)).tolist() if len(a) else [math.nan, math.nan]
+
+    return {
+        "controller_model": model,
+        "nominal": nominal.as_dict(),
+        "delta_E1": (run.params.E1(model) - nominal.E1(model)).tolist(),
+        "delta_eq17_rms": rms(delta),
+        "delta_eq17_max": np.max(np.abs(delta), axis=0).tolist() if len(delta) else None,
+        "lumped_rms_rolling": rms(lumped[rolling]),
+        "E1_tau_d_rms": rms(scale),
+    }
+
+
+# --------------------------------------------------------------------------- figures
+def _figure(rows: int, title: str, height: float) -> tuple[Figure, list[Any]]:
+    fig = Figure(figsize=(8.0, height), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(rows, 1, i + 1) for i in range(rows)]
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    return fig, axes
+
+
+def _plot_residual(path: Path, t: Array, series: tuple[Array, ...], model: str, name: str) -> Path:
+    meas, pred, res = series
+    fig, axes = _figure(4, f"{name}: one-step residual of eq. 2, {model}", 9.0)
+    labels = (("u'", "m/s$^2$"), ("w'", "rad/s$^2$"))
+    for i, (sym, unit) in enumerate(labels):
+        ax = axes[2 * i]
+        ax.plot(t, meas[:, i], color="k", lw=0.8, label=f"measured {sym} (forward difference)")
+        ax.plot(t, pred[:, i], "--", color=_COLOURS[model], lw=0.8, label=f"eq. 2 {sym}")
+        ax.set_ylabel(f"{sym} ({unit})")
+        ax.legend(loc="upper right", fontsize=8)
+        ax = axes[2 * i + 1]
+        ax.plot(t, res[:, i], color=_COLOURS[model], lw=0.8)
+        ax.set_ylabel(f"residual {sym}")
+        ax.set_yscale("symlog", linthresh=1e-4)
+    axes[-1].set_xlabel("time (s)")
+    fig.savefig(path, format="png")
+    return path
+
+
+def _plot_drift(path: Path, drift: Mapping[str, Any], name: str) -> Path:
+    fig, axes = _figure(2, f"{name}: open-loop drift at the window end", 6.5)
+    keys = (("position_m", "position error (m)"), ("heading_rad", "|heading error| (rad)"))
+    for ax, (key, label) in zip(axes, keys, strict=True):
+        for model in DYNAMIC_MODELS:
+            w, med, mx = [], [], []
+            for entry in drift[model].values():
+                if entry[key] is None:
+                    continue
+                w.append(entry["window_s"])
+                med.append(entry[key]["median"])
+                mx.append(entry[key]["max"])
+            ax.plot(w, med, "o-", color=_COLOURS[model], label=f"{model} median")
+            ax.plot(w, mx, "v:", color=_COLOURS[model], label=f"{model} max")
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+    axes[0].legend(loc="best", fontsize=7, ncol=3)
+    axes[-1].set_xlabel("window length (s)")
+    fig.savefig(path, format="png")
+    return path
+
+
+def _plot_closed_loop(
+    path: Path, run: LoggedRun, loops: Mapping[str, Mapping[str, Any]], name: str
+) -> Path:
+    fig = Figure(figsize=(8.0, 8.0), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax, ax2 = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    sig = run.signals
+    ax.plot(sig["q_r"][:, 0], sig["q_r"][:, 1], ":", color="grey", label="reference")
+    ax.plot(sig["pose"][:, 0], sig["pose"][:, 1], color="k", lw=1.5, label=f"{run.plant} (log)")
+    for model, loop in loops.items():
+        pose = loop["pose"]
+        ax.plot(
+            pose[:, 0], pose[:, 1], "--", color=_COLOURS[model], lw=1.0, label=f"analytic {model}"
+        )
+        dpos = np.hypot(*(pose[:, :2] - sig["pose"][: len(pose), :2]).T)
+        ax2.plot(loop["t"], np.maximum(dpos, 1e-12), color=_COLOURS[model], label=model)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="path of Pc")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax2.set_yscale("log")
+    ax2.set(xlabel="time (s)", ylabel="distance to the logged Pc (m)")
+    ax2.legend(loc="best", fontsize=8)
+    ax2.grid(True, alpha=0.3)
+    fig.suptitle(f"{name}: analytic plant against the log")
+    fig.savefig(path, format="png")
+    return path
+
+
+# --------------------------------------------------------------------------- entry point
+def _fmt(x: Any) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, (list, tuple)):
+        return "/".join(_fmt(v) for v in x)
+    return f"{x:.3g}"
+
+
+def _table(report: Mapping[str, Any], windows: Iterable[float]) -> str:
+    windows = list(windows)
+    head = ["model", "1-step RMS u'/w'", "normalised", "normalised (all steps)"]
+    head += [f"drift {w:g}s median/max (m)" for w in windows]
+    head += ["closed-loop dpos RMS (m)"]
+    rows = [head]
+    for model in DYNAMIC_MODELS:
+        one = report["one_step"][model]
+        row = [
+            model + (" *" if model == report["best_model"] else ""),
+            _fmt(one["rolling"]["rms"]),
+            _fmt(one["rolling"]["normalised_rms"]),
+            _fmt(one["all"]["normalised_rms"]),
+        ]
+        for w in windows:
+            entry = report["drift"][model][f"{w:g}"]["position_m"]
+            row.append("-" if entry is None else _fmt([entry["median"], entry["max"]]))
+        row.append(_fmt(report["closed_loop"][model]["position_difference_rms_m"]))
+        rows.append(row)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines.append(
+        f"(* best model; one-step statistics over {report['rolling_steps']} rolling steps of "
+        f"{report['rolling_steps'] + report['slipping_steps']})"
+    )
+    return "\n".join(lines)
+
+
+def compare_log(
+    path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    echo: bool = False,
+    windows: Sequence[float] = (1.0, 5.0),
+) -> dict[str, Any]:
+    """Compare a logged run with the three analytic models; write ``compare.json`` and PNGs.
+
+    Args:
+        path: the ``run.mcap`` of a run (MuJoCo or analytic plant).
+        out_dir: output folder (created if missing; files in it are replaced).
+        echo: print a table of the main numbers.
+        windows: open-loop window lengths (s), whole numbers of control periods.
+
+    Returns:
+        The content of ``compare.json``: ``log``, ``scenario``, ``plant``, ``duration_s``,
+        ``control_dt_s``, ``dt_s``, ``robot`` (the logged plant parameters),
+        ``slip_threshold_m_s``, ``rolling_steps``, ``slipping_steps``,
+        ``one_step`` (``{model: {"all"|"rolling": {"n_steps", "rms", "max",
+        "normalised_rms"}}}``, per channel ``[u', w']``), ``best_model``,
+        ``drift`` (``{model: {"<window>": see open_loop_drift}}``), ``logged_summary``,
+        ``closed_loop`` (``{model: see closed_loop, without the path}``), ``uncertainty``
+        (see :func:`uncertainty`), ``figures`` (file names).
+    """
+    run = logged_run(path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = run.scenario.name
+    one_step, series = _residual_section(run)
+    rolling = _rolling_steps(run)
+    tau_d = _disturbance_per_substep(run)
+    drift: dict[str, dict[str, Any]] = {
+        model: {f"{w:g}": open_loop_drift(run, model, w, tau_d=tau_d) for w in windows}
+        for model in DYNAMIC_MODELS
+    }
+    loops: dict[str, dict[str, Any]] = {m: closed_loop(run, m) for m in DYNAMIC_MODELS}
+    t = run.signals["t"][:-1]
+    figures = [
+        _plot_residual(out / f"residual_{m}.png", t, series[m], m, name) for m in DYNAMIC_MODELS
+    ]
+    figures.append(_plot_drift(out / "drift.png", drift, name))
+    figures.append(_plot_closed_loop(out / "closed_loop.png", run, loops, name))
+    report: dict[str, Any] = {
+        "log": str(run.path),
+        "scenario": name,
+        "plant": run.plant,
+        "duration_s": len(run) * run.control_dt,
+        "control_dt_s": run.control_dt,
+        "dt_s": run.scenario.sim.dt,
+        "robot": run.params.as_dict(),
+        "slip_threshold_m_s": SLIP_THRESHOLD,
+        "rolling_steps": int(np.sum(rolling)),
+        "slipping_steps": int(np.sum(~rolling)),
+        "one_step": one_step,
+        "best_model": _best_model(one_step),
+        "drift": drift,
+        "logged_summary": _logged_summary(run),
+        "closed_loop": {
+            m: {k: v for k, v in loop.items() if k not in ("pose", "t")}
+            for m, loop in loops.items()
+        },
+        "uncertainty": uncertainty(run),
+        "figures": [f.name for f in figures],
+    }
+    from wmr_mujoco.runner import write_json
+
+    write_json(out / "compare.json", report)
+    if echo:
+        print(
+            f"{run.path}: {name} on {run.plant}, {report['duration_s']:g} s, "
+            f"plant m_c = {run.params.m_c:g} kg, I_c = {run.params.I_c:g} kg m^2"
+        )
+        print(_table(report, windows))
+        unc = report["uncertainty"]
+        print(
+            f"eq. 17 delta RMS (u', w'): {_fmt(unc['delta_eq17_rms'])}; lumped "
+            f"{_fmt(unc['lumped_rms_rolling'])}; E1 tau_d RMS {_fmt(unc['E1_tau_d_rms'])}"
+        )
+        print(f"outputs in {out}/")
+    return report

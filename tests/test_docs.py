@@ -26,8 +26,8 @@ def test_quickstart_has_exactly_two_commands_and_ci_runs_the_second():
     assert test_command in ci, test_command
 
 
-def test_every_scenario_key_is_documented_with_its_default():
-    for key, (default, _) in scenario.key_docs().items():
+def test_every_scenario_key_is_documented():
+    for key in scenario.key_docs():
         assert f"| `{key}` |" in README, key
 
 

@@ -306,6 +306,7 @@ def simulate(
     reason: str | None = None
     interrupted = False
     k = 0
+    recorded = 0  # steps whose signals every recorder has (what an interrupt keeps)
     wall0 = _time.perf_counter()
     try:
         for k in range(n_steps):
@@ -333,6 +334,7 @@ def simulate(
                 sig.t = t
                 for rec in recorders:
                     rec.record(sig)
+            recorded = k + 1
             reason = _check(st, ref, tau, options)
             if reason is None:
                 for i in range(substeps):
@@ -351,8 +353,8 @@ def simulate(
     except KeyboardInterrupt:
         interrupted = True
         reason = "interrupted"
-        # Keep only fully recorded steps.
-        k = int(np.sum(np.isfinite(buf["t"])))
+        # Keep exactly the steps the recorders hold, so the log and the result agree.
+        k = recorded
     finally:
         if bar is not None:
             bar.close()

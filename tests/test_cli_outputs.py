@@ -1,0 +1,143 @@
+"""What the CLI writes: `wmr model`, `wmr run` logs and figures, Ctrl-C, `wmr layout`, `wmr plot`.
+
+Logs are checked with the independent `mcap` reader; when the Foxglove-compatibility
+checker of shared/tools/mcap-check is installed (CI does it and sets WMR_MCAP_CHECK), the
+log must pass it too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import pytest
+from mcap.reader import make_reader
+
+from wmr_mujoco.model import mass_properties
+from wmr_mujoco.params import RobotParams
+
+WMR = [sys.executable, "-m", "wmr_mujoco.cli"]
+
+
+def wmr(
+    *args: str, cwd: Path | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*WMR, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, check=False
+    )
+
+
+def test_wmr_model_writes_loadable_mjcf_with_eq2_mass(tmp_path: Path):
+    out = tmp_path / "robot.xml"
+    proc = wmr("model", "--set", "robot.m_c=45", "--set", "robot.d=0.1", "--caster", "swivel",
+               "-o", str(out))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    model = mujoco.MjModel.from_xml_path(str(out))  # plain MuJoCo, no dm_control
+    params = RobotParams(m_c=45.0, d=0.1)
+    total, yaw = mass_properties(model)
+    assert total == pytest.approx(params.m, rel=1e-9)
+    assert yaw == pytest.approx(params.I, rel=1e-9)
+    assert "eq. 2" in proc.stdout  # the mass-property table
+
+
+def test_wmr_model_rejects_bad_keys(tmp_path: Path):
+    proc = wmr("model", "--set", "robot.mc=45", "-o", str(tmp_path / "x.xml"))
+    assert proc.returncode == 2 and "robot.mc" in proc.stderr and "Traceback" not in proc.stderr
+    proc = wmr("model", "--set", "sim.dt=0.002", "-o", str(tmp_path / "x.xml"))
+    assert proc.returncode == 2 and "robot." in proc.stderr
+    assert not (tmp_path / "x.xml").exists()
+
+
+def mcap_counts(path: Path) -> dict[str, int]:
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None, "no summary: the file is not indexed"
+    assert summary.chunk_indexes, "no chunk indexes"
+    assert summary.statistics is not None
+    by_id = {cid: ch.topic for cid, ch in summary.channels.items()}
+    return {by_id[c]: n for c, n in summary.statistics.channel_message_counts.items()}
+
+
+def foxglove_check(path: Path) -> None:
+    checker = os.environ.get("WMR_MCAP_CHECK")
+    if not checker or not shutil.which("node"):
+        return
+    proc = subprocess.run(["node", checker, str(path)], capture_output=True, text=True,
+                          timeout=300, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-3000:]
+
+
+@pytest.fixture(scope="module")
+def logged_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "out"
+    proc = wmr("run", "paper-disturbance", "--set", "sim.duration=3", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_wmr_run_writes_an_indexed_log_with_every_channel(logged_run: Path):
+    counts = mcap_counts(logged_run / "run.mcap")
+    for topic in ("/wmr/state", "/wmr/reference", "/wmr/errors", "/wmr/control",
+                  "/wmr/disturbance", "/wmr/adaptation"):  # fmt: skip
+        assert counts[topic] == 3000, topic  # control rate: 1 kHz for 3 s
+    assert counts["/tf"] == 150  # display rate 50 Hz
+    assert counts["/scene"] >= 1
+    with (logged_run / "run.mcap").open("rb") as f:
+        reader = make_reader(f)
+        names = {m.name for m in reader.iter_metadata()}
+        attachments = {a.name for a in reader.iter_attachments()}
+    assert {"scenario", "robot", "controller", "versions"} <= names
+    assert {"model.xml", "scenario.toml"} <= attachments
+    foxglove_check(logged_run / "run.mcap")
+
+
+def test_wmr_run_writes_the_figures_and_plot_redraws_them(logged_run: Path, tmp_path: Path):
+    pngs = sorted((logged_run / "plots").glob("*.png"))
+    assert len(pngs) >= 5
+    for png in pngs:
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    proc = wmr("plot", str(logged_run / "run.mcap"), "--out", str(tmp_path / "p"))
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in (tmp_path / "p").glob("*.png")) == [p.name for p in pngs]
+
+
+def test_wmr_plot_missing_log_exit_2(tmp_path: Path):
+    proc = wmr("plot", str(tmp_path / "nope.mcap"))
+    assert proc.returncode == 2 and "nope.mcap" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_wmr_layout_writes_json(tmp_path: Path):
+    out = tmp_path / "layout.json"
+    assert wmr("layout", "-o", str(out)).returncode == 0
+    assert isinstance(json.loads(out.read_text()), dict)
+
+
+def test_ctrl_c_keeps_an_indexed_log_and_a_summary(tmp_path: Path):
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen(
+        [*WMR, "run", "paper-disturbance", "--set", "sim.duration=600", "--no-plots",
+         "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    log = out / "run.mcap"
+    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 300_000):
+        time.sleep(0.1)
+    assert log.exists(), "the run never started writing"
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True
+    steps = round(summary["duration_s"] * 1000)
+    assert 0 < steps < 600_000
+    counts = mcap_counts(log)
+    assert counts["/wmr/state"] == steps  # every recorded step, nothing half-written

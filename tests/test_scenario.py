@@ -103,6 +103,7 @@ def test_resolved_toml_round_trips():
         (["disturbance.terms.3.amplitude=1"], "disturbance.terms.3"),
         (["sim.sensor.delay=0.0005"], "sim.sensor.delay"),
         (["robot=3"], "robot: expected a table"),
+        (["robot.I_w=0.01"], "robot.I_w: a rigid wheel needs I_w <= 2 I_m"),
         (["robot.m_c=[1,"], "cannot parse value"),
     ],
 )

@@ -560,6 +560,11 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
             raise ScenarioError(f"{key}: {exc}") from None
 
     robot = params(table["robot"], "robot")
+    if robot.I_w > 2.0 * robot.I_m:
+        # The triangle inequality of a rigid body's principal inertias: MuJoCo refuses it.
+        raise ScenarioError(
+            f"robot.I_w: a rigid wheel needs I_w <= 2 I_m = {2.0 * robot.I_m!r}, got {robot.I_w!r}"
+        )
     c = table["controller"]
     torque_opts: dict[str, Any] = {
         k: tuple(v) if isinstance(v, list) else v for k, v in c["torque"].items()

@@ -31,10 +31,11 @@ Exit codes: 0 the batch completed (diverged runs are results, not failures); 1 i
 completed but some runs ended in ``error``, or it was cut short by a lost scheduler;
 2 bad input; 130 interrupted (every finished run is kept; ``--resume`` completes it).
 
-Test-only hook: the environment variable ``WMR_BATCH_TEST_DIE_ON=RUN_ID[:K]`` makes the
-worker job of that run kill its own process (``os._exit``) on its first ``K`` attempts
-(every attempt without ``:K``). It is read only inside :func:`run_job` and exists so the
-tests can prove a dying worker costs nothing but a retry.
+Test-only hooks, read only inside :func:`run_job` (the worker's job function), so the
+tests can prove that a dying worker costs nothing but a retry and that a failing run does
+not stop the batch: ``WMR_BATCH_TEST_DIE_ON=RUN_ID[:K]`` makes the job of that run kill
+its own process (``os._exit``) on its first ``K`` attempts (every attempt without ``:K``);
+``WMR_BATCH_TEST_RAISE_ON=RUN_ID`` makes it raise ``RuntimeError`` inside the run.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ from wmr_mujoco.scenario import Scenario, ScenarioError, load, parse_set
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 DIE_ENV = "WMR_BATCH_TEST_DIE_ON"
+RAISE_ENV = "WMR_BATCH_TEST_RAISE_ON"
 #: A run whose worker dies this many times while it runs alone is recorded as an error.
 MAX_SOLO_DEATHS = 2
 STATUSES = ("ok", "diverged", "error")
@@ -379,7 +381,7 @@ def plan_runs(
 
 # --------------------------------------------------------------------------- the job
 def _maybe_die(rid: str, attempt: int) -> None:
-    """The test-only hook (module docstring): die like a crashed or OOM-killed worker."""
+    """The test-only death hook (module docstring): die like a crashed or OOM-killed worker."""
     spec = os.environ.get(DIE_ENV, "")
     if not spec:
         return
@@ -401,6 +403,8 @@ def run_job(
 
     _maybe_die(plan.run_id, attempt)
     try:
+        if os.environ.get(RAISE_ENV) == plan.run_id:
+            raise RuntimeError(f"{RAISE_ENV} asked run {plan.run_id} to fail")
         scn = base.with_overrides({**plan.overrides, "sim.seed": plan.seed})
         out = None
         if logs_dir is not None:

@@ -11,9 +11,13 @@ Three questions, for each dynamic model of NOTES.md item 4 (``printed``, ``physi
 (a) **One-step residual of eq. 2.** The measured acceleration is the forward difference
     ``(v[k+1] - v[k]) / T`` over one control period ``T`` (the torque is held over exactly
     that period); the prediction is eq. 2, ``v' = M^{-1} (B (tau + tau_d) - C(v) v)``, at the
-    logged ``v[k]``, ``tau[k]``, ``tau_d[k]``. The two differ by ``O(T |v''|)`` even for a
-    perfect model, which is far below the model errors measured here. Reported per channel
-    ``(u', w')``: RMS, max, and the RMS normalised by the RMS of the measured acceleration.
+    logged ``v[k]``, ``tau[k]``, ``tau_d[k]``. MuJoCo's ``implicitfast`` integrator is a
+    one-step method with forces at the start of the step, so for a MuJoCo log at one physics
+    step per control period the forward difference *is* that step's acceleration; for the
+    RK4 analytic plant it is the mean over the period and differs from eq. 2 at the start
+    by ``O(T |v''| / 2)`` (about 0.7% normalised at T = 2 ms on the paper scenario).
+    Reported per channel ``(u', w')``: RMS, max, and the RMS normalised by the RMS of the
+    measured acceleration.
     Statistics are given over all steps and over the *rolling* steps only: a step where a
     driven wheel slips lengthwise (``|r omega - (u +- b w)| > SLIP_THRESHOLD``, from the
     logged wheel speeds) violates the rolling constraint that all three models assume;

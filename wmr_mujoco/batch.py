@@ -41,6 +41,7 @@ its own process (``os._exit``) on its first ``K`` attempts (every attempt withou
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -79,6 +80,8 @@ RAISE_ENV = "WMR_BATCH_TEST_RAISE_ON"
 MAX_SOLO_DEATHS = 2
 STATUSES = ("ok", "diverged", "error")
 WORKER_DIED = "worker died"
+#: How long ``--scheduler`` waits for the scheduler to answer (s).
+CONNECT_TIMEOUT_S = 10.0
 
 #: Summary metrics (DESIGN.md "Run outputs") flattened to columns, in CSV order.
 #: ``[right, left]`` lists become ``_right``/``_left``, ``{"u", "w"}`` dicts ``_u``/``_w``.
@@ -717,52 +720,57 @@ def _import_dask() -> Any:
     return distributed
 
 
-def execute_dask(
-    base: Scenario,
-    todo: Sequence[RunPlan],
-    record: Record,
-    *,
-    scheduler: str,
-    logs_dir: str | None = None,
-    connect_timeout_s: float = 10.0,
-) -> None:
-    """Run ``todo`` on the Dask cluster at ``scheduler``, recording in this process.
-
-    A worker that dies mid-run costs a retry: the scheduler reschedules its tasks on
-    other workers and gives up on a task after ``distributed.scheduler.allowed-failures``
-    deaths (``KilledWorker``), which is recorded as ``error: worker died``.
-    """
+def connect(scheduler: str, *, timeout_s: float | None = None) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``scheduler`` (bad input if unreachable)."""
     import logging
 
     distributed = _import_dask()
     # The client's own chatter (reconnects, heartbeats) is not the user's business.
     logging.getLogger("distributed").setLevel(logging.ERROR)
     try:
-        client = distributed.Client(scheduler, timeout=connect_timeout_s, set_as_default=False)
+        timeout = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
+        return distributed.Client(scheduler, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise ScenarioError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
-    with client:
-        futures = {
-            client.submit(run_job, base, plan, logs_dir, 1, pure=False): plan for plan in todo
-        }
-        try:
-            for fut in distributed.as_completed(list(futures)):
-                plan = futures.pop(fut)
-                err = fut.exception() if fut.status != "finished" else None
-                if err is None:
-                    res = fut.result()
-                    if res["status"] != "interrupted":
-                        record(plan, res, 1)
-                elif isinstance(err, distributed.KilledWorker):
-                    record(plan, {"status": "error", "error": WORKER_DIED, "summary": {}}, 1)
-                elif fut.status == "cancelled" or client.status != "running":
-                    raise SchedulerLostError(f"--scheduler {scheduler}: lost the cluster ({err})")
-                else:
-                    record(plan, _error(plan, err), 1)
-                fut.release()
-        finally:
-            if futures:
-                client.cancel(list(futures))
+
+
+def execute_dask(
+    base: Scenario,
+    todo: Sequence[RunPlan],
+    record: Record,
+    *,
+    client: Any,
+    logs_dir: str | None = None,
+) -> None:
+    """Run ``todo`` on the Dask cluster of ``client`` (see :func:`connect`), recording in
+    this process as runs finish.
+
+    A worker that dies mid-run costs a retry: the scheduler reschedules its tasks on
+    other workers and gives up on a task after ``distributed.scheduler.allowed-failures``
+    deaths (``KilledWorker``), which is recorded as ``error: worker died``. ``--save-logs``
+    needs ``DIR`` on a file system the workers share.
+    """
+    distributed = _import_dask()
+    scheduler = client.scheduler.address
+    futures = {client.submit(run_job, base, plan, logs_dir, 1, pure=False): plan for plan in todo}
+    try:
+        for fut in distributed.as_completed(list(futures), loop=client.loop):
+            plan = futures.pop(fut)
+            if fut.status == "finished":
+                res = fut.result()
+                if res["status"] != "interrupted":
+                    record(plan, res, 1)
+            elif fut.status == "cancelled" or client.status != "running":
+                # Not the run's fault: leave it unrecorded for --resume.
+                raise SchedulerLostError(f"--scheduler {scheduler}: lost the cluster")
+            elif isinstance(err := fut.exception(), distributed.KilledWorker):
+                record(plan, {"status": "error", "error": WORKER_DIED, "summary": {}}, 1)
+            else:  # raised outside the run (run_job catches): unpickling, imports
+                record(plan, _error(plan, err), 1)
+            fut.release()
+    finally:
+        if futures:
+            client.cancel(list(futures))
 
 
 # --------------------------------------------------------------------------- outputs
@@ -1069,10 +1077,22 @@ def main(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise ScenarioError(f"--workers {workers}: must be >= 1")
-    if args.scheduler is not None:
-        _import_dask()  # fail before creating the folder
     definition = definition_of(base, args, specs)
+    # Connect before creating anything: an unreachable cluster is bad input.
+    with contextlib.ExitStack() as stack:
+        client = stack.enter_context(connect(args.scheduler)) if args.scheduler else None
+        return _start(base, plans, specs, definition, args, workers, client)
 
+
+def _start(
+    base: Scenario,
+    plans: Sequence[RunPlan],
+    specs: Sequence[VarySpec],
+    definition: dict[str, Any],
+    args: argparse.Namespace,
+    workers: int,
+    client: Any,
+) -> int:
     out = _prepare_out(args, base)
     db_path = out / "results.sqlite"
     if args.resume:
@@ -1088,7 +1108,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         db = ResultsDB.create(db_path, definition, [s.key for s in specs])
     try:
-        return _run(db, base, plans, specs, out, args, workers)
+        return _run(db, base, plans, specs, out, args, workers, client)
     finally:
         db.close()
 
@@ -1101,6 +1121,7 @@ def _run(
     out: Path,
     args: argparse.Namespace,
     workers: int,
+    client: Any,
 ) -> int:
     from tqdm import tqdm
 
@@ -1136,7 +1157,7 @@ def _run(
         if not todo:
             pass
         elif args.scheduler:
-            execute_dask(base, todo, record, scheduler=args.scheduler, logs_dir=logs_dir)
+            execute_dask(base, todo, record, client=client, logs_dir=logs_dir)
         else:
             execute_local(base, todo, record, workers=min(workers, len(todo)), logs_dir=logs_dir)
     except KeyboardInterrupt:

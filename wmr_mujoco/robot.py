@@ -78,6 +78,14 @@ class Robot:
             for name in ("front", "rear")
             if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"caster_{name}") >= 0
         ]
+        self._wheel_idx = (
+            (int(self._qpos_wheels[0]), int(self._qpos_wheels[1])),
+            (int(self._qvel_wheels[0]), int(self._qvel_wheels[1])),
+        )
+        self._ctrl_idx = (int(self._ctrl[0]), int(self._ctrl[1]))
+        # A view of data.warning[:].number: reading it costs no MuJoCo call.
+        self._warning_counts = self.data.warning.number
+        self._no_warnings = np.zeros_like(self._warning_counts).tobytes()
         self._phi = 0.0
         self._phi = self._yaw()
 
@@ -129,48 +137,41 @@ class Robot:
         qw, qx, qy, qz = self.data.qpos[i : i + 4]
         return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
-    def _heading(self) -> tuple[float, float, float]:
-        """First column of the chassis rotation (the heading axis in the world)."""
-        i = self._qpos_root + 3
-        qw, qx, qy, qz = self.data.qpos[i : i + 4]
-        return (
-            1.0 - 2.0 * (qy * qy + qz * qz),
-            2.0 * (qx * qy + qw * qz),
-            2.0 * (qx * qz - qw * qy),
-        )
+    def read(self) -> tuple[float, float, float, float, float, float]:
+        """Everything the runner measures, in one pass over ``qpos``/``qvel``.
 
-    def pose(self) -> Array:
-        """``(x, y, phi)``, shape ``(3,)``: world x, y of Pc (m) and the unwrapped yaw (rad)."""
-        i = self._qpos_root
-        hx, hy, _ = self._heading()
+        Returns ``(x, y, phi, u, w, slip)``: Pc position (m), unwrapped yaw (rad), forward
+        speed of P0 (m/s), yaw rate (rad/s) and lateral slip of P0 (m/s). Plain floats: this
+        runs every control step, and numpy's per-call overhead would dominate it.
+        """
+        i, j = self._qpos_root, self._qvel_root
+        px, py, _, qw, qx, qy, qz = self.data.qpos[i : i + 7].tolist()
+        vx, vy, _, wx, wy, wz = self.data.qvel[j : j + 6].tolist()
+        # Heading axis = first column of the chassis rotation matrix.
+        hx = 1.0 - 2.0 * (qy * qy + qz * qz)
+        hy = 2.0 * (qx * qy + qw * qz)
+        yaw = math.atan2(hy, hx)
         # Unwrap against the last reading, so that callers stepping MuJoCo themselves
         # (e.g. MuJoCo's control callback) see a continuous heading too.
-        self._phi += _wrap(self._yaw() - self._phi)
-        return np.array(
-            [self.data.qpos[i] + self.d * hx, self.data.qpos[i + 1] + self.d * hy, self._phi]
-        )
-
-    def _planar_velocity(self) -> tuple[float, float, float]:
-        """(forward, lateral) velocity of P0 (m/s) and yaw rate (rad/s)."""
-        j = self._qvel_root
-        vx, vy = self.data.qvel[j], self.data.qvel[j + 1]
-        phi = self._yaw()
-        c, s = math.cos(phi), math.sin(phi)
+        phi = self._phi + _wrap(yaw - self._phi)
+        self._phi = phi
+        c, s = math.cos(yaw), math.sin(yaw)
         # World angular velocity z = third row of R times the body-frame angular velocity.
-        i = self._qpos_root + 3
-        qw, qx, qy, qz = self.data.qpos[i : i + 4]
-        wx, wy, wz = self.data.qvel[j + 3 : j + 6]
         w = (
             2.0 * (qx * qz - qw * qy) * wx
             + 2.0 * (qy * qz + qw * qx) * wy
             + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
         )
-        return vx * c + vy * s, -vx * s + vy * c, w
+        # hx, hy is not exactly unit when the chassis pitches; Pc sits d along the body x axis.
+        return px + self.d * hx, py + self.d * hy, phi, vx * c + vy * s, w, -vx * s + vy * c
+
+    def pose(self) -> Array:
+        """``(x, y, phi)``, shape ``(3,)``: world x, y of Pc (m) and the unwrapped yaw (rad)."""
+        return np.array(self.read()[:3])
 
     def velocity(self) -> Array:
         """``v = (u, w)``, shape ``(2,)``: forward speed of P0 (m/s) and yaw rate (rad/s)."""
-        u, _, w = self._planar_velocity()
-        return np.array([u, w])
+        return np.array(self.read()[3:5])
 
     def lateral_slip(self) -> float:
         """Velocity of P0 across the heading (m/s); zero when the rolling constraint holds.
@@ -180,7 +181,13 @@ class Robot:
         a robot that rolls without slipping reads about ``-u w dt`` here (measured: the
         residual beyond that term is ~1e-4 m/s for the paper's inputs at dt = 1 ms).
         """
-        return float(self._planar_velocity()[1])
+        return self.read()[5]
+
+    def wheels(self) -> tuple[float, float, float, float]:
+        """Wheel hinges: ``(angle_right, angle_left, speed_right, speed_left)`` (rad, rad/s)."""
+        qpos, qvel = self.data.qpos, self.data.qvel
+        a, b = self._wheel_idx
+        return qpos.item(a[0]), qpos.item(a[1]), qvel.item(b[0]), qvel.item(b[1])
 
     def wheel_angles(self) -> Array:
         """Hinge angles (rad) of the right and left wheels, shape ``(2,)``."""
@@ -191,6 +198,19 @@ class Robot:
         return self.data.qvel[self._qvel_wheels].copy()
 
     # -- inputs --------------------------------------------------------------------------
+    def apply(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
+        """Set motor torques and disturbance torques at once (N m); floats, for the step loop."""
+        ctrl, qfrc = self.data.ctrl, self.data.qfrc_applied
+        (cr, cl), (dr, dl) = self._ctrl_idx, self._wheel_idx[1]
+        ctrl[cr] = tau_r
+        ctrl[cl] = tau_l
+        qfrc[dr] = tau_d_r
+        qfrc[dl] = tau_d_l
+
+    def has_warnings(self) -> bool:
+        """Whether MuJoCo raised any warning since the last reset (cheap: every step)."""
+        return self._warning_counts.tobytes() != self._no_warnings
+
     def set_torques(self, tau: ArrayLike) -> None:
         """Motor torques ``tau = (tau_r, tau_l)`` (N m), held until changed (``data.ctrl``)."""
         self.data.ctrl[self._ctrl] = np.asarray(tau, dtype=float).reshape(2)

@@ -38,15 +38,10 @@ Pair = tuple[float, float]
 Triple = tuple[float, float, float]
 
 
-@dataclass(frozen=True)
-class PlantState:
-    """True state of a plant: pose of Pc, ``(u, w)`` of P0, wheels, lateral slip of P0."""
-
-    pose: Triple
-    v: Pair
-    wheel_angle: Pair
-    wheel_speed: Pair
-    slip: float
+PlantState = tuple[float, float, float, float, float, float, float, float, float, float]
+"""True state of a plant as plain floats (the step loop reads it every control period):
+``(x, y, phi, u, w, slip, wheel_angle_r, wheel_angle_l, wheel_speed_r, wheel_speed_l)`` —
+pose of Pc, velocity ``(u, w)`` of P0, lateral slip of P0, wheel hinge angles and speeds."""
 
 
 class Plant(Protocol):
@@ -55,8 +50,8 @@ class Plant(Protocol):
     timestep: float
 
     def reset(self, pose: Triple, v: Pair) -> None: ...
-    def state(self) -> PlantState: ...
-    def step(self, tau: Pair, tau_d: Pair) -> None: ...
+    def read(self) -> PlantState: ...
+    def step(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None: ...
     def problem(self) -> str | None: ...
 
 
@@ -70,30 +65,18 @@ class MujocoPlant:
     def reset(self, pose: Triple, v: Pair) -> None:
         self.robot.reset(pose, v)
 
-    def state(self) -> PlantState:
-        r = self.robot
-        p = r.pose()
-        v = r.velocity()
-        wa = r.wheel_angles()
-        ws = r.wheel_speeds()
-        return PlantState(
-            (float(p[0]), float(p[1]), float(p[2])),
-            (float(v[0]), float(v[1])),
-            (float(wa[0]), float(wa[1])),
-            (float(ws[0]), float(ws[1])),
-            float(r.lateral_slip()),
-        )
+    def read(self) -> PlantState:
+        return self.robot.read() + self.robot.wheels()  # type: ignore[no-any-return]
 
-    def step(self, tau: Pair, tau_d: Pair) -> None:
-        self.robot.set_torques(tau)
-        self.robot.set_disturbance(tau_d)
+    def step(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
+        self.robot.apply(tau_r, tau_l, tau_d_r, tau_d_l)
         self.robot.step(1)
 
     def problem(self) -> str | None:
+        if not self.robot.has_warnings():
+            return None
         warnings = self.robot.warnings()
-        if warnings:
-            return "MuJoCo warning: " + ", ".join(f"{k} (x{v})" for k, v in warnings.items())
-        return None
+        return "MuJoCo warning: " + ", ".join(f"{k} (x{v})" for k, v in warnings.items())
 
 
 class AnalyticPlant:
@@ -112,20 +95,15 @@ class AnalyticPlant:
         self.x = [*pose, *v]
         self.wheel = [0.0, 0.0]
 
-    def state(self) -> PlantState:
+    def read(self) -> PlantState:
         x, y, phi, u, w = self.x
         b, r = self.params.b, self.params.r
-        return PlantState(
-            (x, y, phi),
-            (u, w),
-            (self.wheel[0], self.wheel[1]),
-            ((u + b * w) / r, (u - b * w) / r),
-            0.0,
-        )
+        wr, wl = self.wheel
+        return (x, y, phi, u, w, 0.0, wr, wl, (u + b * w) / r, (u - b * w) / r)
 
-    def step(self, tau: Pair, tau_d: Pair) -> None:
+    def step(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
         h = self.timestep
-        tr, tl = tau[0] + tau_d[0], tau[1] + tau_d[1]
+        tr, tl = tau_r + tau_d_r, tau_l + tau_d_l
         f = self.model.derivative
         x0 = self.x
         k1 = f(x0[2], x0[3], x0[4], tr, tl)
@@ -285,7 +263,9 @@ def simulate(
     noisy = any(pose_noise) or any(vel_noise)
     history: deque[tuple[Triple, Pair]] = deque(maxlen=delay_steps + 1)
 
-    buf = {name: np.full((n_steps, *SIGNAL_SHAPES[name]), np.nan) for name in SIGNAL_NAMES}
+    # One flat row of floats per control step (columns in SIGNAL_NAMES order); the result's
+    # signals are views of it. Writing a row costs one numpy call, not one per signal.
+    flat = np.full((n_steps, SIGNAL_WIDTH), np.nan)
     plant.reset(options.pose0, options.v0)
     controller.reset(control_dt)
 
@@ -302,6 +282,9 @@ def simulate(
         )
     update_every = max(1, n_steps // 200)
 
+    max_err = options.max_position_error
+    max_tau = options.max_torque
+    isfinite = math.isfinite
     diverged = False
     reason: str | None = None
     interrupted = False
@@ -311,34 +294,51 @@ def simulate(
     try:
         for k in range(n_steps):
             t = k * control_dt
-            st = plant.state()
-            pose_m, v_m = st.pose, st.v
+            x, y, phi, u, w, slip, war, wal, wsr, wsl = plant.read()
+            pose_m: Triple = (x, y, phi)
+            v_m: Pair = (u, w)
             if noisy:
                 nz = rng.standard_normal(5)
                 pose_m = (
-                    pose_m[0] + pose_noise[0] * nz[0],
-                    pose_m[1] + pose_noise[1] * nz[1],
-                    pose_m[2] + pose_noise[2] * nz[2],
+                    x + pose_noise[0] * nz[0],
+                    y + pose_noise[1] * nz[1],
+                    phi + pose_noise[2] * nz[2],
                 )
-                v_m = (v_m[0] + vel_noise[0] * nz[3], v_m[1] + vel_noise[1] * nz[4])
+                v_m = (u + vel_noise[0] * nz[3], w + vel_noise[1] * nz[4])
             if delay_steps:
                 history.append((pose_m, v_m))
                 pose_m, v_m = history[0]
             ref = reference.sample(t)
             out = controller.compute(t, pose_m, v_m, ref)
-            tau = out.tau
+            tau_r, tau_l = out.tau
             tau_d = disturbance(t)
-            _store(buf, k, t, st, pose_m, v_m, ref, out, tau_d)
+            q_r, v_r = ref.q, ref.v
+            x_r, y_r = float(q_r[0]), float(q_r[1])
+            flat[k] = (
+                t, x, y, phi, u, w, *pose_m, *v_m, war, wal, wsr, wsl,
+                x_r, y_r, float(q_r[2]), float(v_r[0]), float(v_r[1]),
+                *out.e, *out.v_star, *out.v_star_dot, out.d_hat, *out.s,
+                tau_r, tau_l, *out.tau_eq, *out.tau_fb, *out.tau_comp, *tau_d,
+                *out.tau_d_hat, slip,
+            )  # fmt: skip
             if recorders:
-                sig = StepSignals(**{name: buf[name][k] for name in SIGNAL_NAMES})
-                sig.t = t
+                sig = StepSignals(*_split_row(flat[k]))
                 for rec in recorders:
                     rec.record(sig)
             recorded = k + 1
-            reason = _check(st, ref, tau, options)
-            if reason is None:
-                for i in range(substeps):
-                    plant.step(tau, tau_d if i == 0 else disturbance(t + i * dt))
+            # Divergence: non-finite values, error or torque beyond the bounds.
+            if not (isfinite(x) and isfinite(y) and isfinite(phi) and isfinite(u)
+                    and isfinite(w) and isfinite(tau_r) and isfinite(tau_l)):  # fmt: skip
+                reason = "non-finite state or torque"
+            elif (err := math.hypot(x - x_r, y - y_r)) > max_err:
+                reason = f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
+            elif (peak := max(abs(tau_r), abs(tau_l))) > max_tau:
+                reason = f"torque {peak:.3g} N m exceeds sim.max_torque = {max_tau} N m"
+            else:
+                plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
+                for i in range(1, substeps):
+                    tau_d = disturbance(t + i * dt)
+                    plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
                 reason = plant.problem()
             if reason is not None:
                 diverged = True
@@ -359,56 +359,29 @@ def simulate(
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall0
-    signals = {name: arr[:k] for name, arr in buf.items()}
+    signals = dict(zip(SIGNAL_NAMES, _split_row(flat[:k].T), strict=True))
+    signals = {name: np.ascontiguousarray(v.T) for name, v in signals.items()}
     return SimResult(signals, diverged, reason, interrupted, wall, options, plant_name)
 
 
-def _store(
-    buf: dict[str, Array],
-    k: int,
-    t: float,
-    st: PlantState,
-    pose_m: Triple,
-    v_m: Pair,
-    ref: Any,
-    out: Any,
-    tau_d: Pair,
-) -> None:
-    buf["t"][k] = t
-    buf["pose"][k] = st.pose
-    buf["v"][k] = st.v
-    buf["pose_meas"][k] = pose_m
-    buf["v_meas"][k] = v_m
-    buf["wheel_angle"][k] = st.wheel_angle
-    buf["wheel_speed"][k] = st.wheel_speed
-    buf["slip"][k] = st.slip
-    buf["q_r"][k] = ref.q
-    buf["v_r"][k] = ref.v
-    buf["e"][k] = out.e
-    buf["v_star"][k] = out.v_star
-    buf["v_star_dot"][k] = out.v_star_dot
-    buf["d_hat"][k] = out.d_hat
-    buf["s"][k] = out.s
-    buf["tau"][k] = out.tau
-    buf["tau_eq"][k] = out.tau_eq
-    buf["tau_fb"][k] = out.tau_fb
-    buf["tau_comp"][k] = out.tau_comp
-    buf["tau_d"][k] = tau_d
-    buf["tau_d_hat"][k] = out.tau_d_hat
+def _offsets() -> list[tuple[int, int, bool]]:
+    out, col = [], 0
+    for name in SIGNAL_NAMES:
+        shape = SIGNAL_SHAPES[name]
+        width = shape[0] if shape else 1
+        out.append((col, col + width, not shape))
+        col += width
+    return out
 
 
-def _check(st: PlantState, ref: Any, tau: Pair, options: SimOptions) -> str | None:
-    values = (*st.pose, *st.v, *tau)
-    if not all(math.isfinite(x) for x in values):
-        return "non-finite state or torque"
-    err = math.hypot(st.pose[0] - float(ref.q[0]), st.pose[1] - float(ref.q[1]))
-    if err > options.max_position_error:
-        bound = options.max_position_error
-        return f"position error {err:.3g} m exceeds sim.max_position_error = {bound} m"
-    if max(abs(tau[0]), abs(tau[1])) > options.max_torque:
-        peak = max(abs(tau[0]), abs(tau[1]))
-        return f"torque {peak:.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
-    return None
+_OFFSETS = _offsets()
+SIGNAL_WIDTH = _OFFSETS[-1][1]
+"""Number of float columns in one step's flat row."""
+
+
+def _split_row(row: Array) -> list[Any]:
+    """The signals of a flat row (or of ``flat[:k].T``), in SIGNAL_NAMES order (views)."""
+    return [row[a] if scalar else row[a:b] for a, b, scalar in _OFFSETS]
 
 
 def _rms(x: Array, axis: int = 0) -> Array:

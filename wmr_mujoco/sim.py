@@ -66,7 +66,7 @@ class MujocoPlant:
         self.robot.reset(pose, v)
 
     def read(self) -> PlantState:
-        return self.robot.read() + self.robot.wheels()  # type: ignore[no-any-return]
+        return self.robot.read() + self.robot.wheels()
 
     def step(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
         self.robot.apply(tau_r, tau_l, tau_d_r, tau_d_l)

@@ -139,6 +139,39 @@ def test_grid_times_monte_carlo_reuses_the_same_samples() -> None:
     assert [p.overrides["robot.m_c"] for p in plans] == draws + draws
 
 
+def test_any_scenario_key_can_be_varied(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    specs = [
+        parse_vary("controller.nominal.m_c=35"),
+        parse_vary("controller.torque.K=[5,5]"),
+        parse_vary("controller.kinematic.k1=1:3:2"),
+        parse_vary("disturbance.scale=0,2"),
+        parse_vary("disturbance.terms.0.omega=[3,3]"),
+        parse_vary("sim.dt=0.0005,0.001"),
+        parse_vary("controller.type=smc_boundary"),
+    ]
+    plans = plan_runs(base_scenario(), specs, samples=None, seed=0)
+    assert len(plans) == 2**3
+    # Each value reaches the resolved scenario of its run.
+    p = plans[-1]
+    scn = base_scenario().with_overrides(p.overrides)
+    assert scn.controller.nominal.m_c == 35.0
+    assert scn.controller.torque.K == (5.0, 5.0)
+    assert scn.controller.kinematic.k1 == 3.0
+    assert scn.disturbance_scale == 2.0
+    assert scn.disturbance_terms[0]["omega"] == [3.0, 3.0]
+    assert scn.sim.dt == 0.001
+    assert scn.controller.type == "smc_boundary"
+    # And the plant feels them: without the disturbance the estimate's error is smaller.
+    out = tmp_path / "b"
+    rc, _, _ = wmr_batch(capsys, "--vary", "disturbance.scale=0,1", *FAST, "--out", str(out))
+    assert rc == 0
+    calm, disturbed = db_rows(out)
+    assert (
+        calm["tau_d_hat_error_rms_last10s_Nm_right"]
+        < disturbed["tau_d_hat_error_rms_last10s_Nm_right"]
+    )
+
+
 # --------------------------------------------------------------------------- bad input
 BAD = [
     (["--vary", "robot.m_c"], "--vary robot.m_c: expected KEY=SPEC"),
@@ -430,7 +463,7 @@ def test_save_logs_writes_one_mcap_per_run(
 SLOW_RUNS = ["--vary", "robot.m_c=20:40:3", "--vary", "robot.I_c=10:20:4"]  # 12 runs
 
 
-def start_batch(out: Path, *extra: str, duration: float = 12.0) -> subprocess.Popen[str]:
+def start_batch(out: Path, *extra: str, duration: float = 6.0) -> subprocess.Popen[str]:
     """``wmr batch`` in its own session (so a group signal reaches its workers only)."""
     wmr = Path(sys.executable).parent / "wmr"
     argv = [str(wmr), "batch", "paper-uncertain", *SLOW_RUNS, "--plant", "analytic", "--set",

@@ -857,7 +857,13 @@ def _axis(values: Sequence[Any]) -> tuple[list[Any], bool]:
 
 
 def _fmt(v: Any) -> str:
+    """A cell annotation: 4 significant digits."""
     return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _tick(v: Any) -> str:
+    """An axis tick: the varied value as typed, up to 6 significant digits (25.625)."""
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 def write_plots(
@@ -926,12 +932,13 @@ def _heatmap(
                 text = _fmt(float(v)) if np.isfinite(v) else (r["status"][:4] if r else "-")
                 color = "black" if np.isfinite(v) and v > mid else "white"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7, color=color)
-        ax.set_xticks(range(len(xs)), [_fmt(x) for x in xs], rotation=45)
-        ax.set_yticks(range(len(ys)), [_fmt(y) for y in ys])
+        ax.set_xticks(range(len(xs)), [_tick(x) for x in xs], rotation=45)
+        ax.set_yticks(range(len(ys)), [_tick(y) for y in ys])
         ax.set_xlabel(kx)
         ax.set_ylabel(ky)
         side = col.rsplit("_", 1)[-1]
-        ax.set_title(f"{side} wheel" if side in ("right", "left") else name, fontsize=9)
+        if side in ("right", "left"):
+            ax.set_title(f"{side} wheel", fontsize=9)
         fig.colorbar(im, ax=ax, label=label)
     fig.suptitle(f"{name} over {kx} x {ky} (ok runs)")
     return fig
@@ -969,7 +976,7 @@ def _lines(
         else:
             ax.plot(np.asarray(xs)[order], np.asarray(ys)[order], marker="o", label=lab)
     if cats is not None:
-        ax.set_xticks(range(len(cats)), [_fmt(c) for c in cats])
+        ax.set_xticks(range(len(cats)), [_tick(c) for c in cats])
     ax.set_xlabel(key)
     ax.set_ylabel(label)
     ax.grid(alpha=0.3)
@@ -1000,7 +1007,7 @@ def _scatter(
                 label=side if side in ("right", "left") else None,
             )
         if cats is not None:
-            ax.set_xticks(range(len(cats)), [_fmt(c) for c in cats])
+            ax.set_xticks(range(len(cats)), [_tick(c) for c in cats])
         ax.set_xlabel(key)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(label)
@@ -1173,7 +1180,7 @@ def _run(
     print(
         f"wmr batch: {summary['runs_recorded']}/{len(plans)} runs recorded "
         f"({c['ok']} ok, {c['diverged']} diverged, {c['error']} error); "
-        f"{len(todo) and tally.total()} run now in {wall:.1f} s; outputs in {out}/"
+        f"ran {tally.total()} in {wall:.1f} s; outputs in {out}/"
     )
     if interrupted or lost:
         print(

@@ -685,6 +685,16 @@ def _texts(analysis: Mapping[str, Any], duration: float) -> dict[str, str]:
     trend = [x["trend_ratio"] for x in mj1]
     share = [min(x["e_variance_share_at_omega"][:2]) for x in mj1]
     amp = [max(x["e_amplitude_at_omega_last10s"][:2]) for x in mj1]
+    amp_ratio = [
+        a / b
+        for x in mj1
+        if x["e_amplitude_at_omega_previous10s"] is not None
+        for a, b in zip(
+            x["e_amplitude_at_omega_last10s"][:2],
+            x["e_amplitude_at_omega_previous10s"][:2],
+            strict=True,
+        )
+    ]
     if max(trend) < 0.7:
         state = "still falling fast at the end of the run"
     elif max(trend) < 0.95:
@@ -698,9 +708,15 @@ def _texts(analysis: Mapping[str, Any], duration: float) -> dict[str, str]:
         f"{_span([x['ratio_last_to_first'] for x in mj1])}). The trend ratio of the final "
         f"window is {_span(trend)}: the error is {state}. At least {_f(min(share), 2)} of "
         f"the variance of e1 and of e2 in the last 10 s is at the disturbance frequency "
-        f"({_f(mj1[0]['omega_rad_s'])} rad/s), with amplitudes up to {_f(max(amp))} m: the "
-        "error that remains is an oscillation forced by tau_d, not a decaying transient. "
-        "Eqs. 33-34 only prove ultimate boundedness of s (NOTES.md item 5) and the paper's "
+        f"({_f(mj1[0]['omega_rad_s'])} rad/s), with amplitudes up to {_f(max(amp))} m"
+        + (
+            f", {_span(amp_ratio)} times their amplitude in the 10 s before: what falls is "
+            "the slow part of the error, while the oscillation forced by tau_d decays by at "
+            f"most {_f(100 * (1 - min(amp_ratio)), 2)}% per 10 s. "
+            if amp_ratio
+            else " (too short a run to compare its amplitude with an earlier window). "
+        )
+        + "Eqs. 33-34 only prove ultimate boundedness of s (NOTES.md item 5) and the paper's "
         "own disturbance violates its assumption tau_d' = 0, so a forced residual is what "
         "the analysis allows; the analytic plant shows the same numbers (rows '-analytic'), "
         "so this is the controller, not MuJoCo."
@@ -725,8 +741,10 @@ def _texts(analysis: Mapping[str, Any], duration: float) -> dict[str, str]:
         )
         + " The disturbance is nonetheless rejected, by the rest of the control law: in "
         f"case i the feedback K s cancels {_f(canc['tau_fb'])} of tau_d (R / L), the "
-        f"equivalent control {_f(canc['tau_eq'])}, the estimate {_f(canc['tau_comp'])}. The "
-        "paper's Fig. 5 cannot be reproduced with the printed gains."
+        f"equivalent control {_f(canc['tau_eq'])}, the estimate {_f(canc['tau_comp'])}. "
+        "With the printed gains and this implementation (the e_v'' term of eq. 22 realised "
+        f"as `{analysis['realisation']}`, NOTES.md), Fig. 5 is not reproduced; the analytic "
+        "plant gives the same numbers."
     )
     c3 = analysis["claim3"]["mujoco"]
     corners = {k: x for k, x in c3.items() if not k.startswith("case_i")}
@@ -873,6 +891,7 @@ def reproduce(out_dir: Path, *, echo: bool = False, duration: float | None = Non
         "duration_s": dur,
         "d_hat_law": scn0.controller.kinematic.d_hat_law,
         "controller_model": scn0.controller.model,
+        "realisation": scn0.controller.torque.realisation,
         "analytic_model": scn0.analytic_model,
         "plant_params": {},
         "summaries": {},

@@ -651,11 +651,16 @@ def execute_local(
     ctx = _mp_context()
     pool: ProcessPoolExecutor | None = None
 
-    def submit(plan: RunPlan) -> None:
+    def submit(plan: RunPlan) -> bool:
+        """Submit ``plan``; False if the pool broke since the last look (not an attempt)."""
         assert pool is not None
+        try:
+            fut = pool.submit(run_job, base, plan, logs_dir, attempts[plan.run_id] + 1)
+        except BrokenProcessPool:
+            return False
         attempts[plan.run_id] += 1
-        fut = pool.submit(run_job, base, plan, logs_dir, attempts[plan.run_id])
         inflight[fut] = plan
+        return True
 
     try:
         while pending or suspects or inflight:
@@ -668,11 +673,15 @@ def execute_local(
                 )
             solo = bool(suspects)
             if solo:
-                if not inflight:
-                    submit(suspects.popleft())
+                if not inflight and submit(suspects[0]):
+                    suspects.popleft()
             else:
-                while pending and len(inflight) < workers:
-                    submit(pending.popleft())
+                while pending and len(inflight) < workers and submit(pending[0]):
+                    pending.popleft()
+            if not inflight:  # broke with nothing of ours in flight: nobody to blame
+                _stop_pool(pool)
+                pool = None
+                continue
             done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
             if any(isinstance(f.exception(), BrokenProcessPool) for f in done):
                 # Every other pending future fails the same way within moments.

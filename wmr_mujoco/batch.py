@@ -1158,14 +1158,13 @@ def _run(
         unit="run",
         disable=None,
         desc="batch",
-        dynamic_ncols=True,
     )
 
     def record(plan: RunPlan, result: Mapping[str, Any], attempts: int) -> None:
         row = db.record(plan, result, attempts)
         tally[row["status"]] += 1
-        bar.update(1)
         bar.set_postfix(failed=tally["error"], diverged=tally["diverged"], refresh=False)
+        bar.update(1)
 
     interrupted = lost = False
     wall0 = time.perf_counter()

@@ -21,7 +21,8 @@ Custom JSON channels (JSON-schema encoding, at every :meth:`McapRecorder.record`
     Field names are in :data:`CHANNEL_FIELDS`; wheel pairs are nested objects
     (``/wmr/control.tau.right``), velocity pairs are ``.u`` / ``.w``.
 
-Numbers are written with ``float.__repr__`` (the shortest string that reads back to the
+Numbers are written as their shortest round-trip strings (orjson, as ``float.__repr__``
+would but faster: the shortest string that reads back to the
 same float64), so a log read back with :func:`load` reproduces the recorded signals bit
 for bit. JSON has no NaN or infinity and a schema field has one type: a message holding
 a non-finite value writes ``0.0`` in its place and lists it in an extra field
@@ -53,6 +54,7 @@ from types import TracebackType
 from typing import IO, Any
 
 import numpy as np
+import orjson
 from numpy.typing import ArrayLike, NDArray
 
 from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_SHAPES, StepSignals
@@ -744,7 +746,9 @@ class _Publisher:
         vals.append(vals[_I_VSTAR] - vals[_I_V])
         vals.append(vals[_I_VSTAR + 1] - vals[_I_V + 1])
         if math.isfinite(sum(vals)):
-            strs = list(map(float.__repr__, vals))
+            # orjson prints every float as its shortest round-trip string, like repr, in
+            # a seventh of the time; one call formats the whole step.
+            strs = orjson.dumps(vals)[1:-1].decode().split(",")
             for log, tmpl, getter, _ in self._json_channels:
                 log((tmpl % getter(strs)).encode(), t_ns)
         else:

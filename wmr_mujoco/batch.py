@@ -353,11 +353,11 @@ def plan_runs(
             canon[s.key].append(_canonical_value(scn, s.key, v))
 
     combos: Iterable[tuple[Any, ...]] = itertools.product(*(canon[s.key] for s in grid))
-    n_samples = samples if mc else 1
+    n_samples = samples if mc and samples else 1
     plans: list[RunPlan] = []
     seen: dict[str, RunPlan] = {}
     for combo in combos:
-        for j in range(n_samples or 1):
+        for j in range(n_samples):
             chosen = dict(zip((s.key for s in grid), combo, strict=True))
             chosen.update({s.key: canon[s.key][j] for s in mc})
             overrides = {k: chosen[k] for k in keys}

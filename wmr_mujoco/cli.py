@@ -1,6 +1,8 @@
 """The ``wmr`` command line (DESIGN.md "CLI").
 
 Exit codes: 0 success, 1 the run failed (diverged), 2 bad input, 130 interrupted.
+``wmr batch``: 0 completed (diverged runs are results), 1 completed with ``error`` runs or
+a lost scheduler, 2 bad input, 130 interrupted (every finished run is kept).
 User mistakes print one clear message naming the key or file, never a traceback.
 """
 
@@ -59,8 +61,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.add_argument("--samples", type=int, default=None, help="Monte-Carlo sample count")
     p.add_argument("--seed", type=int, default=0, help="batch seed")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
+    p.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: CPU count)"
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address tcp://HOST:PORT (needs pip install 'wmr-mujoco[dask]')",
+    )
     p.add_argument("--out", default=None, help="output folder")
     p.add_argument("--resume", action="store_true", help="run only what results.sqlite lacks")
     p.add_argument("--save-logs", action="store_true", help="write one MCAP log per run")

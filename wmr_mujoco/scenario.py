@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import functools
 import inspect
 import math
 import tomllib
@@ -618,10 +619,9 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
     ref = ReferenceSpec(
         r["kind"], r["phi0"], {k: v for k, v in r.items() if k not in ("kind", "phi0")}
     )
-    try:  # build once so that bad path options fail here, naming the section
-        ref_mod.make_reference(ref.kind, d=robot.d, phi0=ref.phi0, **ref.options)
-    except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"reference: {exc}") from None
+    problem = _reference_problem(ref.kind, robot.d, ref.phi0, _frozen(ref.options))
+    if problem is not None:
+        raise ScenarioError(f"reference: {problem}")
     # Normalise the table to plain TOML types (tuples -> lists).
     clean = _plain(table)
     return Scenario(
@@ -640,6 +640,29 @@ def _build(table: dict[str, Any], name: str) -> Scenario:
         output=dict(table["output"]),
         table=clean,
     )
+
+
+def _frozen(x: Any) -> Any:
+    """A hashable copy of a TOML value (lists become tuples, tables sorted item tuples)."""
+    if isinstance(x, dict):
+        return tuple(sorted((k, _frozen(v)) for k, v in x.items()))
+    if isinstance(x, (list, tuple)):
+        return tuple(_frozen(v) for v in x)
+    return x
+
+
+@functools.lru_cache(maxsize=512)
+def _reference_problem(kind: str, d: float, phi0: float | str, options: Any) -> str | None:
+    """Build the reference once so that bad path options fail during validation.
+
+    Cached: a batch validates every run's scenario up front, and most runs share their
+    reference (building one integrates its heading ODE, tens of milliseconds).
+    """
+    try:
+        ref_mod.make_reference(kind, d=d, phi0=phi0, **dict(options))
+    except (ValueError, TypeError) as exc:
+        return str(exc)
+    return None
 
 
 def _plain(x: Any) -> Any:

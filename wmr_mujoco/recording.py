@@ -35,6 +35,7 @@ The MCAP file also holds metadata records (what the caller passes, plus ``versio
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import operator
@@ -57,7 +58,7 @@ import numpy as np
 import orjson
 from numpy.typing import ArrayLike, NDArray
 
-from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_SHAPES, StepSignals
+from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_SHAPES, SIGNAL_WIDTH, StepSignals, split_row
 
 __all__ = [
     "CHANNEL_FIELDS",
@@ -1093,6 +1094,187 @@ class McapRecorder(_Publisher):
 
     def __enter__(self) -> McapRecorder:
         return self
+
+
+class BackgroundMcapRecorder:
+    """A :class:`McapRecorder` running in a writer process: the step loop only copies rows.
+
+    Encoding the six JSON channels and writing MCAP costs several times a ``mj_step`` per
+    control step; here the simulation process copies each step's flat row (see
+    :data:`wmr_mujoco.signals.SIGNAL_WIDTH`) into a block and sends full blocks down a pipe
+    to a separate Python process (``python -m wmr_mujoco._mcap_writer``, on another core),
+    which encodes and writes them with a :class:`McapRecorder` built from the same
+    arguments. The file is the same. A plain subprocess, not ``multiprocessing``: user
+    scripts need no ``if __name__ == "__main__"`` guard and nothing is forked.
+
+    The writer ignores SIGINT (a terminal's Ctrl-C reaches the whole process group): the
+    simulation process decides when the log ends and :meth:`close` flushes every row it
+    was given, so an interrupted run's log holds exactly the recorded steps. If the
+    simulation process dies, the writer sees the pipe close and finalises the file with
+    what it received.
+
+    Args:
+        path: the ``.mcap`` file to create.
+        block_rows: rows per message to the writer (memory and latency versus overhead).
+        **kwargs: the keyword arguments of :class:`McapRecorder` (not ``live``).
+
+    Raises:
+        FileExistsError, ValueError: as :class:`McapRecorder`, before anything is written.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, block_rows: int = 250, **kwargs: Any):
+        import pickle
+        import subprocess
+        import sys
+
+        if kwargs.get("live") is not None:
+            raise ValueError("BackgroundMcapRecorder does not stream live; use McapRecorder")
+        self.path = Path(path)
+        if self.path.exists() and not kwargs.get("overwrite", False):
+            raise FileExistsError(f"refusing to overwrite existing log {str(self.path)!r}")
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "wmr_mujoco._mcap_writer"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+        )
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._in, self._out = self._proc.stdin, self._proc.stdout
+        self._closed = False
+        self.messages_written: int | None = None
+        try:
+            self._send_frame(pickle.dumps((str(self.path), kwargs)))
+            status = self._receive("start")
+            if status["status"] == "error":
+                raise _rebuild_error(status)
+        except BaseException:
+            self._end_process()
+            raise
+        self._block = np.empty((block_rows, SIGNAL_WIDTH))
+        self._n = 0
+
+    def _send_frame(self, data: bytes) -> None:
+        self._in.write(len(data).to_bytes(8, "little"))
+        self._in.write(data)
+
+    def _receive(self, what: str) -> dict[str, Any]:
+        self._in.flush()
+        line = self._out.readline()
+        if not line:
+            code = self._proc.wait(30)
+            raise RuntimeError(f"MCAP writer process ended during {what}, exit code {code}")
+        return dict(json.loads(line))
+
+    def record_row(self, row: NDArray[np.float64]) -> None:
+        """Record one control step given as its flat row (the runner's fast path)."""
+        self._block[self._n] = row
+        self._n += 1
+        if self._n == len(self._block):
+            self._send_block()
+
+    def record(self, sig: StepSignals) -> None:
+        """Record one control step (the :class:`McapRecorder` interface)."""
+        row = np.empty(SIGNAL_WIDTH)
+        for view, name in zip(split_row(row), SIGNAL_NAMES, strict=True):
+            view[...] = getattr(sig, name)
+        self.record_row(row)
+
+    def _send_block(self) -> None:
+        if self._n:
+            self._send_frame(self._block[: self._n].tobytes())
+            self._n = 0
+
+    def close(self) -> None:
+        """Send what is buffered, let the writer finalise the file, wait for it; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        with _sigint_deferred():
+            try:
+                self._send_block()
+                self._send_frame(b"")  # end of log
+                status = self._receive("close")
+                if status["status"] == "error":
+                    raise _rebuild_error(status)
+                self.messages_written = int(status["rows"])
+            finally:
+                self._end_process()
+
+    def _end_process(self) -> None:
+        for stream in (self._in, self._out):
+            with contextlib.suppress(OSError):
+                stream.close()
+        try:
+            self._proc.wait(60)
+        except Exception:
+            self._proc.kill()
+            self._proc.wait()
+            raise
+
+    def __enter__(self) -> BackgroundMcapRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+_REBUILDABLE: dict[str, type[Exception]] = {
+    "FileExistsError": FileExistsError,
+    "ValueError": ValueError,
+    "OSError": OSError,
+}
+
+
+def _rebuild_error(status: Mapping[str, Any]) -> Exception:
+    return _REBUILDABLE.get(status["kind"], RuntimeError)(status["message"])
+
+
+def background_writer_main(stdin: IO[bytes], stdout: IO[bytes]) -> int:
+    """Body of the writer process of :class:`BackgroundMcapRecorder`.
+
+    Protocol on stdin: frames of an 8-byte little-endian length and that many bytes; the
+    first frame is the pickled ``(path, McapRecorder kwargs)``, then blocks of flat rows
+    (float64), then an empty frame. Status lines (JSON) go to stdout.
+    """
+    import pickle
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def frame() -> bytes | None:
+        head = stdin.read(8)
+        if len(head) < 8:
+            return None  # the simulation process is gone
+        n = int.from_bytes(head, "little")
+        data = stdin.read(n)
+        return data if len(data) == n else None
+
+    def say(**status: Any) -> None:
+        with contextlib.suppress(OSError):
+            stdout.write(json.dumps(status).encode() + b"\n")
+            stdout.flush()
+
+    first = frame()
+    if first is None:
+        return 1
+    path, kwargs = pickle.loads(first)
+    try:
+        rec = McapRecorder(path, **kwargs)
+    except Exception as exc:
+        say(status="error", kind=type(exc).__name__, message=str(exc))
+        return 1
+    say(status="ready")
+    rows_written = 0
+    try:
+        with rec:
+            while (data := frame()) is not None and data:
+                rows = np.frombuffer(data, dtype=np.float64).reshape(-1, SIGNAL_WIDTH)
+                for row in rows:
+                    rec.record(StepSignals(*split_row(row)))
+                rows_written += len(rows)
+    except Exception as exc:
+        say(status="error", kind=type(exc).__name__, message=str(exc))
+        return 1
+    say(status="done", rows=rows_written)
+    return 0
 
 
 class LiveStreamer(_Publisher):

@@ -144,10 +144,13 @@ def run(
     progress: bool | None = False,
     extra_recorders: Sequence[Recorder] = (),
     scenario_text: str | None = None,
+    background_log: bool = True,
 ) -> RunOutcome:
     """Run ``scn``; with ``out_dir`` write ``run.mcap``, ``summary.json`` and ``plots/``.
 
-    ``log`` and ``plots`` default to the scenario's ``output`` section. The log is closed
+    ``log`` and ``plots`` default to the scenario's ``output`` section. The log is written by
+    a separate process (``background_log``, see
+    :class:`~wmr_mujoco.recording.BackgroundMcapRecorder`) unless ``live`` is on. The log is closed
     (indexed) whatever happens, Ctrl-C included; ``summary.json`` is written for diverged
     and interrupted runs too.
     """
@@ -173,24 +176,27 @@ def run(
             "reference_path": parts.reference.path(scn.sim.duration),
         }
         if out is not None and do_log:
-            from wmr_mujoco.recording import McapRecorder
+            from wmr_mujoco.recording import BackgroundMcapRecorder, McapRecorder
 
             mcap_path = out / "run.mcap"
-            recorders.append(
-                stack.enter_context(
-                    McapRecorder(
-                        mcap_path,
-                        metadata=metadata(scn, kind),
-                        attachments={
-                            "model.xml": parts.model_xml.encode(),
-                            "scenario.toml": (scenario_text or scn.to_toml()).encode(),
-                            "scenario.resolved.toml": scn.to_toml().encode(),
-                        },
-                        live=live_opts,
-                        **common,
-                    )
-                )
-            )
+            log_args: dict[str, Any] = {
+                "metadata": metadata(scn, kind),
+                "attachments": {
+                    "model.xml": parts.model_xml.encode(),
+                    "scenario.toml": (scenario_text or scn.to_toml()).encode(),
+                    "scenario.resolved.toml": scn.to_toml().encode(),
+                },
+                **common,
+            }
+            # Encoding the log costs more than the simulation; a writer process does it
+            # on another core unless the same recorder also serves a live view.
+            recorder: McapRecorder | BackgroundMcapRecorder
+            if live_opts is not None or not background_log:
+                recorder = McapRecorder(mcap_path, live=live_opts, **log_args)
+            else:
+                recorder = BackgroundMcapRecorder(mcap_path, **log_args)
+            stack.enter_context(recorder)
+            recorders.append(recorder)
             files.append(mcap_path)
         elif live_opts is not None:
             from wmr_mujoco.recording import LiveStreamer

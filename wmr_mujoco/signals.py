@@ -9,6 +9,7 @@ names, so a name here is a name in the log and in the result.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -94,3 +95,26 @@ SIGNAL_SHAPES: dict[str, tuple[int, ...]] = {
     "slip": (),
 }
 """Shape of each signal at one step (``()`` for a scalar)."""
+
+
+def _offsets() -> list[tuple[int, int, bool]]:
+    out, col = [], 0
+    for name in SIGNAL_NAMES:
+        shape = SIGNAL_SHAPES[name]
+        width = shape[0] if shape else 1
+        out.append((col, col + width, not shape))
+        col += width
+    return out
+
+
+_OFFSETS = _offsets()
+SIGNAL_WIDTH: int = _OFFSETS[-1][1]
+"""Number of float columns of one step's flat row: the signals in SIGNAL_NAMES order."""
+
+
+def split_row(row: Array) -> list[Any]:
+    """The signals of a flat row (or of ``rows.T``), in SIGNAL_NAMES order, as views.
+
+    ``StepSignals(*split_row(row))`` rebuilds one step from its row.
+    """
+    return [row[a] if scalar else row[a:b] for a, b, scalar in _OFFSETS]

@@ -31,7 +31,7 @@ from wmr_mujoco.dynamics import ScalarModel
 from wmr_mujoco.kinematic import wrap_angle
 from wmr_mujoco.params import DynamicModel, RobotParams
 from wmr_mujoco.reference import Reference
-from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_SHAPES, StepSignals
+from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_WIDTH, StepSignals, split_row
 
 Array = NDArray[np.float64]
 Pair = tuple[float, float]
@@ -187,6 +187,10 @@ def whole_multiple(value: float, unit: float, name: str, unit_name: str) -> int:
 
 
 class Recorder(Protocol):
+    """Called every control step. A recorder may also define ``record_row(row)``, which the
+    runner then calls instead with the step's flat row (:data:`~wmr_mujoco.signals.SIGNAL_WIDTH`
+    floats, a view valid only during the call)."""
+
     def record(self, sig: StepSignals) -> None: ...
 
 
@@ -282,6 +286,9 @@ def simulate(
         )
     update_every = max(1, n_steps // 200)
 
+    # Recorders that take the flat row skip building a StepSignals every step.
+    row_recorders = [r.record_row for r in recorders if hasattr(r, "record_row")]
+    step_recorders = [r for r in recorders if not hasattr(r, "record_row")]
     max_err = options.max_position_error
     max_tau = options.max_torque
     isfinite = math.isfinite
@@ -321,9 +328,11 @@ def simulate(
                 tau_r, tau_l, *out.tau_eq, *out.tau_fb, *out.tau_comp, *tau_d,
                 *out.tau_d_hat, slip,
             )  # fmt: skip
-            if recorders:
-                sig = StepSignals(*_split_row(flat[k]))
-                for rec in recorders:
+            for record_row in row_recorders:
+                record_row(flat[k])
+            if step_recorders:
+                sig = StepSignals(*split_row(flat[k]))
+                for rec in step_recorders:
                     rec.record(sig)
             recorded = k + 1
             # Divergence: non-finite values, error or torque beyond the bounds.
@@ -359,29 +368,9 @@ def simulate(
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall0
-    signals = dict(zip(SIGNAL_NAMES, _split_row(flat[:k].T), strict=True))
+    signals = dict(zip(SIGNAL_NAMES, split_row(flat[:k].T), strict=True))
     signals = {name: np.ascontiguousarray(v.T) for name, v in signals.items()}
     return SimResult(signals, diverged, reason, interrupted, wall, options, plant_name)
-
-
-def _offsets() -> list[tuple[int, int, bool]]:
-    out, col = [], 0
-    for name in SIGNAL_NAMES:
-        shape = SIGNAL_SHAPES[name]
-        width = shape[0] if shape else 1
-        out.append((col, col + width, not shape))
-        col += width
-    return out
-
-
-_OFFSETS = _offsets()
-SIGNAL_WIDTH = _OFFSETS[-1][1]
-"""Number of float columns in one step's flat row."""
-
-
-def _split_row(row: Array) -> list[Any]:
-    """The signals of a flat row (or of ``flat[:k].T``), in SIGNAL_NAMES order (views)."""
-    return [row[a] if scalar else row[a:b] for a, b, scalar in _OFFSETS]
 
 
 def _rms(x: Array, axis: int = 0) -> Array:

@@ -1,0 +1,84 @@
+"""The log written by a separate process (BackgroundMcapRecorder) is the same log, and it
+survives the death of the simulation process."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from wmr_mujoco import runner, scenario
+from wmr_mujoco.recording import BackgroundMcapRecorder, load
+
+
+def counts(path: Path) -> dict[str, int]:
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.chunk_indexes and summary.statistics is not None
+    topics = {cid: ch.topic for cid, ch in summary.channels.items()}
+    return {topics[c]: n for c, n in summary.statistics.channel_message_counts.items()}
+
+
+def test_background_log_equals_in_process_log(tmp_path: Path):
+    scn = scenario.load("paper-disturbance", ["sim.duration=2"])
+    a = runner.run(scn, tmp_path / "bg", plots=False, log=True)
+    b = runner.run(scn, tmp_path / "fg", plots=False, log=True, background_log=False)
+    assert counts(tmp_path / "bg" / "run.mcap") == counts(tmp_path / "fg" / "run.mcap")
+    sa = load(tmp_path / "bg" / "run.mcap").signals()
+    sb = load(tmp_path / "fg" / "run.mcap").signals()
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        assert np.array_equal(sa[key], sb[key]), key
+    # ... and both hold exactly what the run computed.
+    np.testing.assert_array_equal(sa["tau"], a.result.tau)
+    np.testing.assert_array_equal(sb["tau_d_hat"], b.result.tau_d_hat)
+
+
+def test_refuses_to_overwrite_before_starting_a_writer(tmp_path: Path):
+    path = tmp_path / "x.mcap"
+    path.write_bytes(b"old")
+    with pytest.raises(FileExistsError, match=r"x\.mcap"):
+        BackgroundMcapRecorder(path, model_xml="<mujoco/>")
+    assert path.read_bytes() == b"old"
+
+
+def test_writer_errors_reach_the_caller(tmp_path: Path):
+    with pytest.raises(ValueError, match="chassis"):
+        BackgroundMcapRecorder(tmp_path / "y.mcap", model_xml="<mujoco><worldbody/></mujoco>")
+
+
+@pytest.mark.slow
+def test_killed_simulation_process_still_leaves_an_indexed_log(tmp_path: Path):
+    """SIGKILL the simulating process: its writer sees the pipe close and finalises."""
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_mujoco.cli", "run", "paper-disturbance",
+         "--set", "sim.duration=600", "--no-plots", "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    log = out / "run.mcap"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 400_000):
+        time.sleep(0.1)
+    assert log.exists()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(30)
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            n = counts(log)
+            break
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    assert n["/wmr/state"] > 0
+    assert n["/wmr/state"] == n["/wmr/control"] == n["/wmr/disturbance"]
+    assert not (out / "summary.json").exists()  # the run itself never finished

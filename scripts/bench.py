@@ -1,0 +1,212 @@
+"""Measure the cost of every layer of the testbed against bare MuJoCo, in one process.
+
+    python scripts/bench.py [--reps 5] [--duration 20] [--json bench.json] [--quick]
+
+Prints a table and (with --json) a JSON file of:
+
+  (a) a bare ``mj_step`` loop on models/scene.xml with constant controls;
+  (b) the paper-disturbance closed loop on MuJoCo, no logging;
+  (c) the same with the full MCAP log (until the log is closed and indexed);
+  (d) the same on the analytic plant;
+  (e) batch throughput (robot-steps/s over all cores, local pool) against native
+      ``mujoco.rollout`` open-loop throughput on the same model with the same thread count;
+  (f) peak memory of a 60 s run against a 600 s run (simulated time), logging on.
+
+and the ratios (b)/(a), (c)/(a), (e)/native. Every time is the median of ``--reps``
+repetitions. Times are per physics step (here one control step = one physics step).
+Nothing here asserts a time: this script reports, the targets of issue 7 are compared
+in its last lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ROOT / "models" / "scene.xml"
+
+
+def median_of(reps: int, fn: Callable[[], float]) -> tuple[float, list[float]]:
+    values = [fn() for _ in range(reps)]
+    return statistics.median(values), values
+
+
+def bare_mj_step(n: int) -> float:
+    """(a) seconds per step of a Python loop of mj_step with constant controls."""
+    model = mujoco.MjModel.from_xml_path(str(SCENE))
+    data = mujoco.MjData(model)
+    data.ctrl[:] = 1.0
+    for _ in range(100):
+        mujoco.mj_step(model, data)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    return (time.perf_counter() - t0) / n
+
+
+def closed_loop(duration: float, *, plant: str, log: bool) -> float:
+    """(b), (c), (d): seconds per step of a whole run (setup excluded, log close included)."""
+    from wmr_mujoco import runner, scenario
+
+    scn = scenario.load("paper-disturbance", [f"sim.duration={duration}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        if not log:
+            outcome = runner.run(scn, plant=plant)
+            return outcome.result.wall_time_s / len(outcome.result)
+        t0 = time.perf_counter()
+        outcome = runner.run(scn, Path(tmp) / "run", plant=plant, log=True, plots=False)
+        total = time.perf_counter() - t0
+        # The run's own setup (model compile, reference) is in ``total`` but not in the
+        # unlogged figure: remove it, measured on an unlogged run of no length.
+        setup = _setup_time(scn, plant)
+        return (total - setup) / len(outcome.result)
+
+
+def _setup_time(scn: Any, plant: str) -> float:
+    from wmr_mujoco import runner
+
+    t0 = time.perf_counter()
+    runner.run(scn.with_overrides({"sim.duration": scn.sim.control_dt}), plant=plant)
+    return time.perf_counter() - t0
+
+
+def native_rollout(nbatch: int, nstep: int, nthread: int) -> float:
+    """(e) native open-loop robot-steps per second with mujoco.rollout on ``nthread`` threads."""
+    from mujoco import rollout
+
+    model = mujoco.MjModel.from_xml_path(str(SCENE))
+    datas = [mujoco.MjData(model) for _ in range(nthread)]
+    size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    state0 = np.zeros((nbatch, size))
+    for i in range(nbatch):
+        mujoco.mj_getState(model, datas[0], state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    control = np.full((nbatch, nstep, model.nu), 1.0)
+    rollout.rollout(model, datas, state0, control[:, :10], persistent_pool=True)  # warm-up
+    t0 = time.perf_counter()
+    rollout.rollout(model, datas, state0, control, persistent_pool=True)
+    wall = time.perf_counter() - t0
+    rollout.shutdown_persistent_pool()
+    return nbatch * nstep / wall
+
+
+def batch_throughput(runs: int, duration: float, workers: int) -> float:
+    """(e) robot-steps per second of the local batch pool (closed loop, no logs)."""
+    from wmr_mujoco import batch, scenario
+
+    base = scenario.load("paper-disturbance", [f"sim.duration={duration}"])
+    specs = [batch.parse_vary(f"sim.seed=0:{runs - 1}:{runs}")]
+    plans = batch.plan_runs(base, specs, samples=None, seed=0)
+    done: list[Any] = []
+    t0 = time.perf_counter()
+    batch.execute_local(base, plans, lambda *a, **k: done.append(a), workers=workers)
+    wall = time.perf_counter() - t0
+    assert len(done) == runs, f"{len(done)} of {runs} runs recorded"
+    return runs * round(duration / base.sim.dt) / wall
+
+
+def peak_memory_mb(duration: float) -> dict[str, float]:
+    """(f) peak RSS (MiB) of a logged run in a fresh process, and of its writer process."""
+    code = f"""
+import resource, sys, tempfile, pathlib
+from wmr_mujoco import runner, scenario
+scn = scenario.load("paper-disturbance", ["sim.duration={duration}"])
+with tempfile.TemporaryDirectory() as tmp:
+    runner.run(scn, pathlib.Path(tmp) / "run", log=True, plots=False)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+      resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=3600).stdout.split()  # fmt: skip
+    return {"run_mib": int(out[-2]) / 1024, "writer_mib": int(out[-1]) / 1024}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated s of (b)-(d)")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--quick", action="store_true", help="fewer reps and shorter runs")
+    ap.add_argument("--no-memory", action="store_true", help="skip (f)")
+    args = ap.parse_args()
+    reps, duration = (3, 5.0) if args.quick else (args.reps, args.duration)
+    cores = os.cpu_count() or 1
+    n = round(duration * 1000)
+
+    res: dict[str, Any] = {"machine": {
+        "cpu": platform.processor() or platform.machine(), "cores": cores,
+        "python": platform.python_version(), "mujoco": mujoco.__version__,
+        "numpy": np.__version__, "load_average": os.getloadavg()}}  # fmt: skip
+    a, a_all = median_of(reps, lambda: bare_mj_step(n))
+    b, b_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=False))
+    c, c_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=True))
+    d, d_all = median_of(reps, lambda: closed_loop(duration, plant="analytic", log=False))
+    runs = max(2 * cores, 4)
+    e, e_all = median_of(max(1, reps // 2), lambda: batch_throughput(runs, duration, cores))
+    native, native_all = median_of(max(1, reps // 2), lambda: native_rollout(runs * 4, n, cores))
+    res["per_step_us"] = {
+        "a_bare_mj_step": a * 1e6,
+        "b_closed_loop_mujoco": b * 1e6,
+        "c_closed_loop_mujoco_logged": c * 1e6,
+        "d_closed_loop_analytic": d * 1e6,
+    }
+    res["samples_us"] = {k: [v * 1e6 for v in vs] for k, vs in
+                         {"a": a_all, "b": b_all, "c": c_all, "d": d_all}.items()}  # fmt: skip
+    res["throughput_steps_per_s"] = {
+        "e_batch_local_pool": e,
+        "native_rollout_open_loop": native,
+        "threads": cores,
+        "samples": {"batch": e_all, "native": native_all},
+    }
+    res["ratios"] = {"b/a": b / a, "c/a": c / a, "e/native": e / native}
+    if not args.no_memory:
+        short, long = peak_memory_mb(60.0), peak_memory_mb(600.0)
+        from wmr_mujoco.signals import SIGNAL_WIDTH
+
+        kept = (600_000 - 60_000) * SIGNAL_WIDTH * 8 / 2**20
+        res["memory"] = {"run_60s": short, "run_600s": long,
+                         "kept_arrays_growth_mib": kept}  # fmt: skip
+
+    print(f"machine: {cores} cores, {res['machine']['cpu']}, Python {platform.python_version()}, "
+          f"MuJoCo {mujoco.__version__}; load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(f"median of {reps} repetitions, {duration:g} s simulated at 1 ms\n")
+    rows = [
+        ("(a) bare mj_step loop", f"{a * 1e6:8.2f} us/step", "1.00"),
+        ("(b) closed loop, MuJoCo", f"{b * 1e6:8.2f} us/step", f"{b / a:.2f}"),
+        ("(c) closed loop, MuJoCo, full MCAP log", f"{c * 1e6:8.2f} us/step", f"{c / a:.2f}"),
+        ("(d) closed loop, analytic plant", f"{d * 1e6:8.2f} us/step", f"{d / a:.2f}"),
+        (f"(e) batch, local pool, {cores} workers", f"{e:8.0f} steps/s", f"{e / native:.2f}"),
+        (f"    native rollout, {cores} threads", f"{native:8.0f} steps/s", "1.00"),
+    ]
+    for label, value, ratio in rows:
+        print(f"{label:<42} {value:>18}   x{ratio}")
+    if "memory" in res:
+        m = res["memory"]
+        s60, s600 = m["run_60s"], m["run_600s"]
+        print(f"(f) peak RSS, 60 s run: {s60['run_mib']:.0f} MiB (writer "
+              f"{s60['writer_mib']:.0f} MiB); 600 s run: {s600['run_mib']:.0f} MiB (writer "
+              f"{s600['writer_mib']:.0f} MiB); kept result arrays grow by "
+              f"{m['kept_arrays_growth_mib']:.0f} MiB")  # fmt: skip
+    print("\ntargets (issue 7): (c)/(a) <= 2.5: "
+          f"{'met' if c / a <= 2.5 else 'NOT met'} ({c / a:.2f}); (e)/native >= 0.5: "
+          f"{'met' if e / native >= 0.5 else 'NOT met'} ({e / native:.2f})")  # fmt: skip
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=2) + "\n")
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

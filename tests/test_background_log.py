@@ -82,3 +82,29 @@ def test_killed_simulation_process_still_leaves_an_indexed_log(tmp_path: Path):
     assert n["/wmr/state"] > 0
     assert n["/wmr/state"] == n["/wmr/control"] == n["/wmr/disturbance"]
     assert not (out / "summary.json").exists()  # the run itself never finished
+
+
+def test_block_path_writes_what_record_writes(tmp_path: Path):
+    """record_rows (the writer's block path) and record (per step) give the same messages."""
+    from wmr_mujoco.recording import McapRecorder
+    from wmr_mujoco.signals import SIGNAL_NAMES, StepSignals, split_row
+
+    scn = scenario.load("paper-disturbance", ["sim.duration=0.5"])
+    parts = runner.build(scn)
+    res = runner.run(scn).result
+    rows = np.column_stack([res.signals[k].reshape(len(res), -1) for k in SIGNAL_NAMES])
+    rows[100, 4] = np.nan  # a non-finite value takes the slow path in both
+    with McapRecorder(tmp_path / "rows.mcap", model_xml=parts.model_xml) as rec:
+        rec.record_rows(rows[:137])
+        rec.record_rows(rows[137:])
+    with McapRecorder(tmp_path / "steps.mcap", model_xml=parts.model_xml) as rec:
+        for row in rows:
+            rec.record(StepSignals(*split_row(row)))
+
+    def messages(path: Path) -> list[tuple[str, int, bytes]]:
+        with path.open("rb") as f:
+            return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()]
+
+    a, b = messages(tmp_path / "rows.mcap"), messages(tmp_path / "steps.mcap")
+    assert len(a) == len(b) > 6 * len(rows)
+    assert a == b

@@ -762,6 +762,45 @@ class _Publisher:
             self._publish_scene(t_ns)
         self._after_record(t)
 
+    def record_rows(self, rows: NDArray[np.float64]) -> None:
+        """Log a block of control steps given as flat rows, shape ``(n, SIGNAL_WIDTH)``.
+
+        The same messages as :meth:`record` row by row, formatted a block at a time (one
+        orjson call for the whole block): the writer process's path.
+        """
+        if self._closed:
+            raise RuntimeError("record_rows() on a closed recorder")
+        rows = np.asarray(rows, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != SIGNAL_WIDTH:
+            raise ValueError(f"rows must have shape (n, {SIGNAL_WIDTH}), got {rows.shape}")
+        if not len(rows):
+            return
+        ext = np.empty((len(rows), SIGNAL_WIDTH + 2))
+        ext[:, :SIGNAL_WIDTH] = rows
+        ext[:, SIGNAL_WIDTH] = rows[:, _I_VSTAR] - rows[:, _I_V]
+        ext[:, SIGNAL_WIDTH + 1] = rows[:, _I_VSTAR + 1] - rows[:, _I_V + 1]
+        finite = [bool(x) for x in np.isfinite(ext).all(axis=1)]
+        lines = orjson.dumps(ext, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].decode().split("],[")
+        channels = self._json_channels
+        for i, (line, ok) in enumerate(zip(lines, finite, strict=True)):
+            t = float(rows[i, 0])
+            t_ns = _ns(t)
+            if ok:
+                strs = line.split(",")
+                for log, tmpl, getter, _ in channels:
+                    log((tmpl % getter(strs)).encode(), t_ns)
+            else:
+                self._record_nonfinite(ext[i].tolist(), t_ns)
+            if t_ns >= self._next_tf or t_ns >= self._next_scene:
+                sig = StepSignals(*split_row(rows[i]))
+                if t_ns >= self._next_tf:
+                    self._next_tf = (t_ns // self._tf_period + 1) * self._tf_period
+                    self._publish_tf(sig, t_ns)
+                if t_ns >= self._next_scene:
+                    self._next_scene = (t_ns // self._scene_period + 1) * self._scene_period
+                    self._publish_scene(t_ns)
+            self._after_record(t)
+
     def _record_nonfinite(self, vals: list[float], t_ns: int) -> None:
         # Slow path (rare: the runner stops at the first non-finite state): write 0.0 and
         # name the field, since JSON has no NaN and a field keeps one type.
@@ -1071,6 +1110,14 @@ class McapRecorder(_Publisher):
     def record(self, sig: StepSignals) -> None:
         """Log one control step (see the module docstring for the channels)."""
         super().record(sig)
+        self._maybe_flush()
+
+    def record_rows(self, rows: NDArray[np.float64]) -> None:
+        """Log a block of steps as flat rows (see :meth:`_Publisher.record_rows`)."""
+        super().record_rows(rows)
+        self._maybe_flush()
+
+    def _maybe_flush(self) -> None:
         now = time.monotonic()
         if now >= self._next_flush:
             self._writer.flush()
@@ -1267,8 +1314,7 @@ def background_writer_main(stdin: IO[bytes], stdout: IO[bytes]) -> int:
         with rec:
             while (data := frame()) is not None and data:
                 rows = np.frombuffer(data, dtype=np.float64).reshape(-1, SIGNAL_WIDTH)
-                for row in rows:
-                    rec.record(StepSignals(*split_row(row)))
+                rec.record_rows(rows)
                 rows_written += len(rows)
     except Exception as exc:
         say(status="error", kind=type(exc).__name__, message=str(exc))

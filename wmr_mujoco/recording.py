@@ -779,7 +779,7 @@ class _Publisher:
         ext[:, :SIGNAL_WIDTH] = rows
         ext[:, SIGNAL_WIDTH] = rows[:, _I_VSTAR] - rows[:, _I_V]
         ext[:, SIGNAL_WIDTH + 1] = rows[:, _I_VSTAR + 1] - rows[:, _I_V + 1]
-        finite = [bool(x) for x in np.isfinite(ext).all(axis=1)]
+        finite: list[bool] = np.isfinite(ext).all(axis=1).tolist()  # type: ignore[assignment]
         lines = orjson.dumps(ext, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].decode().split("],[")
         channels = self._json_channels
         for i, (line, ok) in enumerate(zip(lines, finite, strict=True)):

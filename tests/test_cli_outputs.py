@@ -141,3 +141,17 @@ def test_ctrl_c_keeps_an_indexed_log_and_a_summary(tmp_path: Path):
     assert 0 < steps < 600_000
     counts = mcap_counts(log)
     assert counts["/wmr/state"] == steps  # every recorded step, nothing half-written
+
+
+def test_diverged_run_still_leaves_an_indexed_log(tmp_path: Path):
+    out = tmp_path / "div"
+    proc = wmr(
+        "run", "paper-disturbance", "--plant", "analytic", "--set", "sim.duration=3",
+        "--set", "controller.torque.realisation=naive", "--no-plots", "--out", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is True
+    steps = round(summary["duration_s"] * 1000)
+    assert 0 < steps < 3000
+    assert mcap_counts(out / "run.mcap")["/wmr/state"] == steps

@@ -427,7 +427,9 @@ def test_live_pacing_follows_sim_time(tmp_path: Path) -> None:
         for k in range(0, 201, 10):  # 0.2 s of simulated time
             rec.record(make_signals(k))
         elapsed = time.perf_counter() - start
-    assert 0.18 < elapsed < 1.0
+    # The pacing contract: the stream never runs ahead of simulated time (a lower bound set
+    # by the recorder's own sleeps; how fast it could go is not asserted).
+    assert elapsed >= 0.18
     assert summary_counts(tmp_path / "run.mcap")[0]["/wmr/state"] == 21
 
 

@@ -12,8 +12,9 @@ Three dynamic models (``printed``, ``physical``, ``physical_wheels``) are define
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -207,13 +208,17 @@ class ScalarModel:
     (a test checks the two forms agree). ``M`` is diagonal in every model and
     ``B^{-1} = (r/2) [[1, 1/b], [1, -1/b]]``.
 
+    :meth:`stack` builds the same model for many robots at once: its coefficients are then
+    arrays of shape ``(B,)`` and every method works unchanged on ``(B,)`` arrays (the
+    lockstep batch engine, :mod:`wmr_mujoco.lockstep`; :meth:`derivative` needs floats).
+
     Args:
         params: the parameters the model believes (a plant's true ones, or a controller's
             nominal ones).
         model: which of the three dynamic models.
     """
 
-    __slots__ = ("b", "c", "m11", "m22", "model", "params", "r")
+    __slots__ = ("b", "c", "d", "m11", "m22", "model", "params", "r")
 
     def __init__(self, params: RobotParams, model: DynamicModel = "physical_wheels") -> None:
         M = params.M(model)
@@ -224,6 +229,22 @@ class ScalarModel:
         self.c = params.coriolis_coeff(model)
         self.b = params.b
         self.r = params.r
+        self.d = params.d
+
+    @classmethod
+    def stack(cls, params: Sequence[RobotParams], model: DynamicModel = "physical_wheels") -> Any:
+        """One model of ``B = len(params)`` robots: coefficients are ``(B,)`` arrays.
+
+        Typed ``Any``: the methods are annotated for floats and run unchanged on arrays.
+        ``params`` of the result is the first robot's (the others differ only in numbers).
+        """
+        if not params:
+            raise ValueError("ScalarModel.stack needs at least one RobotParams")
+        each = [cls(p, model) for p in params]
+        out = cls(params[0], model)
+        for name in ("m11", "m22", "c", "b", "r", "d"):
+            setattr(out, name, np.array([getattr(m, name) for m in each], dtype=np.float64))
+        return out
 
     def acceleration(self, u: float, w: float, tau_r: float, tau_l: float) -> tuple[float, float]:
         """``v' = M^{-1} (B tau - C(v) v)`` for total wheel torques ``tau`` (N m)."""
@@ -248,7 +269,7 @@ class ScalarModel:
         self, phi: float, u: float, w: float, tau_r: float, tau_l: float
     ) -> tuple[float, float, float, float, float]:
         """``x' = (x', y', phi', u', w')``: eq. 1 (scalar form of :func:`kinematics`) and eq. 2."""
-        d = self.params.d
+        d = self.d
         c, s = math.cos(phi), math.sin(phi)
         du, dw = self.acceleration(u, w, tau_r, tau_l)
         return u * c - d * w * s, u * s + d * w * c, w, du, dw

@@ -12,17 +12,67 @@ from eq. 11 by ``2 (d_hat - d) u_r sin^2 e3``, which lets ``d_hat`` run away whe
 the true ``d``. ``"fixed"`` holds ``d_hat`` at its initial value (a non-adaptive controller).
 
 The loop works on plain floats: it runs every control step and its vectors have two or
-three entries, where numpy's per-call overhead would dominate.
+three entries, where numpy's per-call overhead would dominate. The same code also runs on
+numpy arrays of shape ``(B,)``, one entry per robot of a batch advanced in lockstep
+(:mod:`wmr_mujoco.lockstep`): every law below uses only arithmetic and the functions of an
+:class:`Ops` namespace, :data:`SCALAR_OPS` (``math``, the default) or :data:`ARRAY_OPS`
+(numpy).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
+
+import numpy as np
 
 DHatLaw = Literal["corrected", "printed", "fixed"]
 D_HAT_LAWS: tuple[DHatLaw, ...] = get_args(DHatLaw)
+
+
+def _sgn(x: float) -> float:
+    return 0.0 if x == 0.0 else math.copysign(1.0, x)
+
+
+def _sat(x: float) -> float:
+    return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+def _array_sat(x: Any) -> Any:
+    return np.clip(x, -1.0, 1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Ops:
+    """The functions the control laws call besides arithmetic, for one kind of number.
+
+    Attributes:
+        cos, sin: trigonometry (rad).
+        sign: ``sgn(x)``, 0 at 0 (eq. 18).
+        sat: ``x`` clipped to ``[-1, 1]`` (boundary layer).
+        clip: ``clip(x, lo, hi)`` (torque saturation).
+        value: converts a parameter (a gain, an initial estimate) to this kind of number.
+    """
+
+    cos: Callable[[Any], Any]
+    sin: Callable[[Any], Any]
+    sign: Callable[[Any], Any]
+    sat: Callable[[Any], Any]
+    clip: Callable[[Any, Any, Any], Any]
+    value: Callable[[Any], Any]
+
+
+SCALAR_OPS = Ops(math.cos, math.sin, _sgn, _sat, _clip, float)
+"""Plain floats, one robot: the per-step path of :func:`wmr_mujoco.sim.simulate`."""
+
+ARRAY_OPS = Ops(np.cos, np.sin, np.sign, _array_sat, np.clip, lambda v: np.asarray(v, float))
+"""numpy arrays of shape ``(B,)``, one entry per robot (:mod:`wmr_mujoco.lockstep`)."""
 
 
 def wrap_angle(a: float) -> float:
@@ -31,23 +81,35 @@ def wrap_angle(a: float) -> float:
 
 
 def tracking_error(
-    x: float, y: float, phi: float, x_r: float, y_r: float, phi_r: float
+    x: float,
+    y: float,
+    phi: float,
+    x_r: float,
+    y_r: float,
+    phi_r: float,
+    ops: Ops = SCALAR_OPS,
 ) -> tuple[float, float, float]:
     """Eq. 5: the reference pose's error in the robot's frame, ``(e1, e2, e3)``.
 
     ``e1`` is along the heading, ``e2`` across it (m), ``e3 = phi_r - phi`` wrapped (rad).
     """
-    c, s = math.cos(phi), math.sin(phi)
+    c, s = ops.cos(phi), ops.sin(phi)
     dx, dy = x_r - x, y_r - y
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(phi_r - phi)
 
 
 def error_rate(
-    e: tuple[float, float, float], u: float, w: float, u_r: float, w_r: float, d: float
+    e: tuple[float, float, float],
+    u: float,
+    w: float,
+    u_r: float,
+    w_r: float,
+    d: float,
+    ops: Ops = SCALAR_OPS,
 ) -> tuple[float, float, float]:
     """Eq. 6: ``e'`` for robot velocity ``(u, w)``, reference ``(u_r, w_r)`` and offset ``d``."""
     e1, e2, e3 = e
-    c3, s3 = math.cos(e3), math.sin(e3)
+    c3, s3 = ops.cos(e3), ops.sin(e3)
     return (
         -u + w * e2 + u_r * c3 - d * w_r * s3,
         -w * e1 + u_r * s3 - d * w + d * w_r * c3,
@@ -55,9 +117,9 @@ def error_rate(
     )
 
 
-def d_hat_rate(law: DHatLaw, e3: float, u: float, u_r: float) -> float:
+def d_hat_rate(law: DHatLaw, e3: float, u: float, u_r: float, ops: Ops = SCALAR_OPS) -> float:
     """Eq. 10 (``printed``) or its correction (``corrected``, NOTES.md erratum 1), in m/s."""
-    c3, s3 = math.cos(e3), math.sin(e3)
+    c3, s3 = ops.cos(e3), ops.sin(e3)
     if law == "fixed":
         return 0.0
     sign = -1.0 if law == "corrected" else 1.0
@@ -92,17 +154,26 @@ class AdaptiveKinematicController:
         k1, k2: positive gains of eq. 9 (1/s and 1/m).
         law: the adaptation law of ``d_hat``.
         d_hat0: initial estimate of ``d`` (m).
+        ops: :data:`SCALAR_OPS` (floats, one robot) or :data:`ARRAY_OPS` (gains, state and
+            inputs are arrays of shape ``(B,)``, one entry per robot).
     """
 
     def __init__(
-        self, k1: float = 0.1, k2: float = 0.1, *, law: DHatLaw = "corrected", d_hat0: float = 0.0
+        self,
+        k1: float = 0.1,
+        k2: float = 0.1,
+        *,
+        law: DHatLaw = "corrected",
+        d_hat0: float = 0.0,
+        ops: Ops = SCALAR_OPS,
     ) -> None:
         if law not in D_HAT_LAWS:
             raise ValueError(f"d_hat law must be one of {list(D_HAT_LAWS)}, got {law!r}")
-        self.k1 = float(k1)
-        self.k2 = float(k2)
+        self.ops = ops
+        self.k1 = ops.value(k1)
+        self.k2 = ops.value(k2)
         self.law: DHatLaw = law
-        self.d_hat0 = float(d_hat0)
+        self.d_hat0 = ops.value(d_hat0)
         self.d_hat = self.d_hat0
 
     def reset(self) -> None:
@@ -119,15 +190,16 @@ class AdaptiveKinematicController:
         """Eq. 9 (and its derivative) for the measured ``pose`` of Pc and velocity ``v`` of P0."""
         u, w = v
         u_r, w_r = v_r
-        e = tracking_error(*pose, *q_r)
+        ops = self.ops
+        e = tracking_error(*pose, *q_r, ops)
         e1, e2, e3 = e
-        c3, s3 = math.cos(e3), math.sin(e3)
+        c3, s3 = ops.cos(e3), ops.sin(e3)
         d_hat, k1, k2 = self.d_hat, self.k1, self.k2
         u_star = u_r * c3 + k1 * (e1 + d_hat * (1.0 - c3))
         w_star = w_r + u_r * (e2 - d_hat * s3) + k2 * s3
         # Derivative of eq. 9 along eq. 6 and eq. 10.
-        de1, de2, de3 = error_rate(e, u, w, u_r, w_r, d_hat)
-        dd = d_hat_rate(self.law, e3, u, u_r)
+        de1, de2, de3 = error_rate(e, u, w, u_r, w_r, d_hat, ops)
+        dd = d_hat_rate(self.law, e3, u, u_r, ops)
         du_r, dw_r = v_r_dot
         du_star = du_r * c3 - u_r * s3 * de3 + k1 * (de1 + dd * (1.0 - c3) + d_hat * s3 * de3)
         dw_star = (
@@ -140,4 +212,5 @@ class AdaptiveKinematicController:
 
     def update(self, cmd: KinematicCommand, v: tuple[float, float], u_r: float, dt: float) -> None:
         """Advance ``d_hat`` by one control period ``dt`` (s) with eq. 10 (explicit Euler)."""
-        self.d_hat += dt * d_hat_rate(self.law, cmd.e[2], v[0], u_r)
+        # Not ``+=``: for arrays that would write into d_hat0 on the first update.
+        self.d_hat = self.d_hat + dt * d_hat_rate(self.law, cmd.e[2], v[0], u_r, self.ops)

@@ -36,16 +36,19 @@ model (eq. 3) and turned into torques by ``tau = B^{-1} (M a_cmd + C(v) v)``:
 - ``"filtered"``: ``e_v'`` and ``e_v''`` from cascaded first-order "dirty derivative" filters
   of bandwidth ``filter_bandwidth`` (rad/s); stable near 100 rad/s, diverges at 200-300.
 
-All arithmetic is on floats (see :class:`wmr_mujoco.dynamics.ScalarModel`).
+All arithmetic is on floats (see :class:`wmr_mujoco.dynamics.ScalarModel`), or, with
+``ops=ARRAY_OPS``, unchanged on numpy arrays of shape ``(B,)`` holding one entry per robot
+of a batch advanced in lockstep (:mod:`wmr_mujoco.lockstep`; :mod:`wmr_mujoco.kinematic`
+explains the :class:`~wmr_mujoco.kinematic.Ops` namespaces).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal, get_args
 
 from wmr_mujoco.dynamics import ScalarModel
+from wmr_mujoco.kinematic import SCALAR_OPS, Ops
 
 Realisation = Literal["implicit", "drop", "naive", "filtered"]
 REALISATIONS: tuple[Realisation, ...] = get_args(Realisation)
@@ -76,20 +79,12 @@ class TorqueOutput:
     tau_d_hat: Pair
 
 
-def _pair(x: float | tuple[float, ...] | list[float], name: str) -> Pair:
+def _pair(x: float | tuple[float, ...] | list[float], name: str, ops: Ops = SCALAR_OPS) -> Pair:
     if isinstance(x, (int, float)):
-        return float(x), float(x)
+        return ops.value(x), ops.value(x)
     if len(x) != 2:
         raise ValueError(f"{name} must be a number or a pair, got {x!r}")
-    return float(x[0]), float(x[1])
-
-
-def _sat(x: float) -> float:
-    return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
-
-
-def _sgn(x: float) -> float:
-    return 0.0 if x == 0.0 else math.copysign(1.0, x)
+    return ops.value(x[0]), ops.value(x[1])
 
 
 class SlidingModeTorqueController:
@@ -108,6 +103,9 @@ class SlidingModeTorqueController:
         filter_bandwidth: bandwidth of the ``filtered`` realisation (rad/s).
         tau_max: optional symmetric torque saturation (N m).
         tau_d_hat0: initial disturbance estimate (N m).
+        ops: :data:`~wmr_mujoco.kinematic.SCALAR_OPS` (floats) or
+            :data:`~wmr_mujoco.kinematic.ARRAY_OPS` (every gain, ``nominal``'s coefficients,
+            the state and the inputs are arrays of shape ``(B,)``, one entry per robot).
     """
 
     def __init__(
@@ -125,6 +123,7 @@ class SlidingModeTorqueController:
         filter_bandwidth: float = 100.0,
         tau_max: float | None = None,
         tau_d_hat0: float | Pair = 0.0,
+        ops: Ops = SCALAR_OPS,
     ) -> None:
         if feedback not in FEEDBACKS:
             raise ValueError(f"feedback must be one of {list(FEEDBACKS)}, got {feedback!r}")
@@ -133,19 +132,20 @@ class SlidingModeTorqueController:
                 f"realisation must be one of {list(REALISATIONS)}, got {realisation!r}"
             )
         self.nominal = nominal
-        self.lam = _pair(lam, "lam")
+        self.ops = ops
+        self.lam = _pair(lam, "lam", ops)
         self.feedback: Feedback = feedback
-        self.K = _pair(K, "K")
-        self.K_d = _pair(K_d, "K_d")
-        self.k_s = _pair(k_s, "k_s")
-        self.boundary_layer = _pair(boundary_layer, "boundary_layer")
+        self.K = _pair(K, "K", ops)
+        self.K_d = _pair(K_d, "K_d", ops)
+        self.k_s = _pair(k_s, "k_s", ops)
+        self.boundary_layer = _pair(boundary_layer, "boundary_layer", ops)
         self.estimate_disturbance = (
             feedback == "linear" if estimate_disturbance is None else estimate_disturbance
         )
         self.realisation: Realisation = realisation
-        self.filter_bandwidth = float(filter_bandwidth)
-        self.tau_max = None if tau_max is None else float(tau_max)
-        self.tau_d_hat0 = _pair(tau_d_hat0, "tau_d_hat0")
+        self.filter_bandwidth = ops.value(filter_bandwidth)
+        self.tau_max = None if tau_max is None else ops.value(tau_max)
+        self.tau_d_hat0 = _pair(tau_d_hat0, "tau_d_hat0", ops)
         self.reset()
 
     def reset(self) -> None:
@@ -221,8 +221,8 @@ class SlidingModeTorqueController:
                         self._filt1[j] = ev[j]
                     ev_dot = wf * (ev[j] - self._filt1[j])
                     ev_ddot = wf * (ev_dot - self._filt2[j])
-                    self._filt1[j] += dt * ev_dot
-                    self._filt2[j] += dt * ev_ddot
+                    self._filt1[j] = self._filt1[j] + dt * ev_dot
+                    self._filt2[j] = self._filt2[j] + dt * ev_ddot
                 s[j] = ev_dot + 2.0 * lam * ev[j] + lam * lam * integral
                 fb[j] = self.K[j] * s[j] if self.feedback == "linear" else self._switch(j, s[j])
                 a_eq = g[j] + ev_ddot / (2.0 * lam) + 0.5 * lam * ev[j]
@@ -235,8 +235,8 @@ class SlidingModeTorqueController:
         )
         tau_eq = (tau[0] - tau_fb[0] - tau_comp[0], tau[1] - tau_fb[1] - tau_comp[1])
         if self.tau_max is not None:
-            tm = self.tau_max
-            tau = (min(max(tau[0], -tm), tm), min(max(tau[1], -tm), tm))
+            tm, clip = self.tau_max, self.ops.clip
+            tau = (clip(tau[0], -tm, tm), clip(tau[1], -tm, tm))
         out = TorqueOutput(
             tau, tau_eq, tau_fb, tau_comp, (s[0], s[1]), (self.tau_d_hat[0], self.tau_d_hat[1])
         )
@@ -247,18 +247,18 @@ class SlidingModeTorqueController:
         self._g_prev = (g[0], g[1])
         self._first = False
         if self.estimate_disturbance:
-            # Eq. 23, explicit Euler.
+            # Eq. 23, explicit Euler. (Not ``-=``: arrays would be updated in place.)
             e1ts = nom.e1_transpose(s[0], s[1])
-            self.tau_d_hat[0] -= dt * e1ts[0] / self.K_d[0]
-            self.tau_d_hat[1] -= dt * e1ts[1] / self.K_d[1]
-        self.integral[0] += dt * ev[0]
-        self.integral[1] += dt * ev[1]
+            self.tau_d_hat[0] = self.tau_d_hat[0] - dt * e1ts[0] / self.K_d[0]
+            self.tau_d_hat[1] = self.tau_d_hat[1] - dt * e1ts[1] / self.K_d[1]
+        self.integral[0] = self.integral[0] + dt * ev[0]
+        self.integral[1] = self.integral[1] + dt * ev[1]
         return out
 
     def _switch(self, j: int, s: float) -> float:
         if self.feedback == "sign":
-            return self.k_s[j] * _sgn(s)  # eq. 18
-        return self.k_s[j] * _sat(s / self.boundary_layer[j])
+            return self.k_s[j] * self.ops.sign(s)  # eq. 18
+        return self.k_s[j] * self.ops.sat(s / self.boundary_layer[j])
 
 
 class ComputedTorqueController:
@@ -276,11 +276,13 @@ class ComputedTorqueController:
         kp: float | Pair = 10.0,
         ki: float | Pair = 0.0,
         tau_max: float | None = None,
+        ops: Ops = SCALAR_OPS,
     ) -> None:
         self.nominal = nominal
-        self.kp = _pair(kp, "kp")
-        self.ki = _pair(ki, "ki")
-        self.tau_max = None if tau_max is None else float(tau_max)
+        self.ops = ops
+        self.kp = _pair(kp, "kp", ops)
+        self.ki = _pair(ki, "ki", ops)
+        self.tau_max = None if tau_max is None else ops.value(tau_max)
         self.reset()
 
     def reset(self) -> None:
@@ -300,8 +302,8 @@ class ComputedTorqueController:
         tau_fb = self.nominal.torque_of_acceleration(*fb)
         tau_eq = (tau[0] - tau_fb[0], tau[1] - tau_fb[1])
         if self.tau_max is not None:
-            tm = self.tau_max
-            tau = (min(max(tau[0], -tm), tm), min(max(tau[1], -tm), tm))
-        self.integral[0] += dt * ev[0]
-        self.integral[1] += dt * ev[1]
+            tm, clip = self.tau_max, self.ops.clip
+            tau = (clip(tau[0], -tm, tm), clip(tau[1], -tm, tm))
+        self.integral[0] = self.integral[0] + dt * ev[0]
+        self.integral[1] = self.integral[1] + dt * ev[1]
         return TorqueOutput(tau, tau_eq, tau_fb, (0.0, 0.0), ev, (0.0, 0.0))

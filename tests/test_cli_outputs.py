@@ -155,3 +155,42 @@ def test_diverged_run_still_leaves_an_indexed_log(tmp_path: Path):
     steps = round(summary["duration_s"] * 1000)
     assert 0 < steps < 3000
     assert mcap_counts(out / "run.mcap")["/wmr/state"] == steps
+
+
+def test_sigterm_ends_a_run_like_ctrl_c(tmp_path: Path):
+    out = tmp_path / "terminated"
+    proc = subprocess.Popen(
+        [*WMR, "run", "paper-disturbance", "--set", "sim.duration=600", "--no-plots",
+         "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    log = out / "run.mcap"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 300_000):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True
+    assert mcap_counts(log)["/wmr/state"] == round(summary["duration_s"] * 1000)
+
+
+def test_wmr_recover_rebuilds_a_cut_log(logged_run: Path, tmp_path: Path):
+    data = (logged_run / "run.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])  # as if the disk filled up or power failed
+    plot = wmr("plot", str(cut), "--out", str(tmp_path / "p"))
+    assert plot.returncode == 2 and "wmr recover" in plot.stderr
+    assert "Traceback" not in plot.stderr
+    fixed = tmp_path / "fixed.mcap"
+    proc = wmr("recover", str(cut), "-o", str(fixed))
+    assert proc.returncode == 0, proc.stderr
+    counts = mcap_counts(fixed)
+    assert 0 < counts["/wmr/state"] < 3000
+    assert wmr("plot", str(fixed), "--out", str(tmp_path / "q")).returncode == 0
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"not a log")
+    bad = wmr("recover", str(garbage), "-o", str(tmp_path / "g.mcap"))
+    assert bad.returncode == 2 and "not an MCAP file" in bad.stderr
+    assert not (tmp_path / "g.mcap").exists()

@@ -82,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="RUN.mcap")
     p.add_argument("--out", default=None, help="output folder (default: plots/ next to the log)")
 
+    p = sub.add_parser("recover", help="rebuild an indexed log from a truncated one")
+    p.add_argument("log", help="RUN.mcap (e.g. from a run that was killed)")
+    p.add_argument("-o", "--output", required=True, help="FIXED.mcap to write")
+
     p = sub.add_parser("reproduce", help="run the paper's cases and write REPORT.md")
     p.add_argument("--out", default="reproduce", help="output folder")
 
@@ -245,6 +249,15 @@ def _existing_log(path: str) -> Path:
     return p
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from wmr_mujoco.recording import recover
+
+    log = _existing_log(args.log)
+    n = recover(log, args.output)
+    print(f"wrote {args.output}: {n} messages recovered from {log}")
+    return EXIT_OK
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from wmr_mujoco.compare import compare_log
 
@@ -272,6 +285,7 @@ COMMANDS = {
     "batch": cmd_batch,
     "compare": cmd_compare,
     "plot": cmd_plot,
+    "recover": cmd_recover,
     "reproduce": cmd_reproduce,
     "layout": cmd_layout,
     "model": cmd_model,
@@ -279,13 +293,23 @@ COMMANDS = {
 }
 
 
+def _stop_gracefully(signum: int, frame: Any) -> None:
+    # SIGTERM and SIGHUP end a run the way Ctrl-C does: logs closed, results kept.
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+
+    from wmr_mujoco.recording import LogError
     from wmr_mujoco.scenario import ScenarioError
 
     args = build_parser().parse_args(argv)
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _stop_gracefully)
     try:
         return COMMANDS[args.command](args)
-    except (UserError, ScenarioError) as exc:
+    except (UserError, ScenarioError, LogError) as exc:
         print(f"wmr {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except FileExistsError as exc:

@@ -583,18 +583,25 @@ def _ns(t: float) -> int:
 
 @contextmanager
 def _sigint_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C that arrives while the file is being finalised, then re-raise it."""
+    """Hold Ctrl-C (and SIGTERM, SIGHUP) arriving inside the block; deliver it after.
+
+    Used where a half-done write would corrupt the log: finalising the file, or sending a
+    block to the writer process. The signal is delivered again after the block, to
+    whatever handler was installed before (KeyboardInterrupt for Ctrl-C by default).
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     pending: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    held = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in held}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
-    if pending:
-        raise KeyboardInterrupt
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    for signum in pending[:1]:
+        signal.raise_signal(signum)
 
 
 class _Publisher:
@@ -1197,7 +1204,13 @@ class BackgroundMcapRecorder:
             self._end_process()
             raise
         self._block = np.empty((block_rows, SIGNAL_WIDTH))
-        self._n = 0
+        self._n = 0  # rows in the block not sent yet
+        self._sent = 0
+
+    @property
+    def rows(self) -> int:
+        """Rows accepted so far: exactly the steps the log will hold."""
+        return self._sent + self._n
 
     def _send_frame(self, data: bytes) -> None:
         self._in.write(len(data).to_bytes(8, "little"))
@@ -1227,8 +1240,13 @@ class BackgroundMcapRecorder:
 
     def _send_block(self) -> None:
         if self._n:
-            self._send_frame(self._block[: self._n].tobytes())
-            self._n = 0
+            # A signal in the middle of a write would leave half a frame in the pipe, and
+            # the rows counted twice; the block goes whole or not at all.
+            with _sigint_deferred():
+                self._send_frame(self._block[: self._n].tobytes())
+                self._in.flush()
+                self._sent += self._n
+                self._n = 0
 
     def close(self) -> None:
         """Send what is buffered, let the writer finalise the file, wait for it; idempotent."""
@@ -1284,7 +1302,11 @@ def background_writer_main(stdin: IO[bytes], stdout: IO[bytes]) -> int:
     """
     import pickle
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Signals meant for the run (a terminal's Ctrl-C or hang-up reaches the whole process
+    # group, a service manager's SIGTERM too): the simulating process ends the log, and if
+    # it dies the pipe closes and the file is finalised below.
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_IGN)
 
     def frame() -> bytes | None:
         head = stdin.read(8)
@@ -1381,6 +1403,7 @@ def recover(
 
     Raises:
         FileExistsError: ``dst`` exists and ``overwrite`` is false.
+        LogError: ``src`` is not an MCAP file (no MCAP magic at its start).
     """
     import struct
 
@@ -1392,6 +1415,9 @@ def recover(
     dst = Path(dst)
     if dst.exists() and not overwrite:
         raise FileExistsError(f"refusing to overwrite existing file {str(dst)!r}")
+    with open(src, "rb") as f:
+        if f.read(len(_MCAP_MAGIC)) != _MCAP_MAGIC:
+            raise LogError(f"{src}: not an MCAP file (no MCAP magic bytes at the start)")
     count = 0
     with open(src, "rb") as fin, open(dst, "wb") as fout:
         writer = Writer(fout, compression=CompressionType.ZSTD)
@@ -1539,15 +1565,22 @@ class Log:
             ``{name: array}`` for every name in ``SIGNAL_NAMES``: shape ``(N,)`` for scalars
             (``t``, ``d_hat``, ``slip``) and ``(N, k)`` for ``k``-vectors, N control steps.
 
+        A log recovered from a killed run may end in the middle of a step (some channels
+        one message short): only the steps present on every channel are returned.
+
         Raises:
-            ValueError: the custom channels do not hold one message per step each.
+            LogError: the custom channels do not hold one message per step each.
         """
         lengths = {topic: len(self.channel(topic).log_time) for topic in CUSTOM_TOPICS}
-        if len(set(lengths.values())) != 1:
-            raise ValueError(
-                f"custom channels have different lengths {lengths}: not one row per step"
+        n = min(lengths.values())
+        stamps = [self.channel(topic).log_time[:n] for topic in CUSTOM_TOPICS]
+        if max(lengths.values()) - n > 1 or any(
+            not np.array_equal(s, stamps[0]) for s in stamps[1:]
+        ):
+            raise LogError(
+                f"{self.path}: custom channels do not hold one message per step "
+                f"(messages per channel: {lengths})"
             )
-        n = next(iter(lengths.values()))
         out = {name: np.empty((n, *SIGNAL_SHAPES[name]), dtype=np.float64) for name in SIGNAL_NAMES}
         for topic, (_, _, rows) in _CHANNEL_TABLE.items():
             data = self.channel(topic)
@@ -1555,9 +1588,9 @@ class Log:
                 if name not in out:
                     continue  # derived (e_u, e_w)
                 if index is None:
-                    out[name][:] = data[path]
+                    out[name][:] = data[path][:n]
                 else:
-                    out[name][:, index] = data[path]
+                    out[name][:, index] = data[path][:n]
         return out
 
 
@@ -1568,6 +1601,13 @@ def _flatten(obj: Mapping[str, Any], prefix: str, out: dict[str, float]) -> None
             _flatten(value, path + ".", out)
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             out[path] = float(value)
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class LogError(ValueError):
+    """A file that is not a readable, finalised log; the message says what to do."""
 
 
 def load(path: str | os.PathLike[str]) -> Log:
@@ -1583,16 +1623,24 @@ def load(path: str | os.PathLike[str]) -> Log:
         sig = log.signals()  # {"t": (N,), "pose": (N, 3), ...}
 
     Raises:
-        ValueError: the file has no summary (not finalised: try :func:`recover`).
+        LogError: the file cannot be read or is not finalised (try :func:`recover`).
     """
     from mcap.reader import make_reader
 
     path = Path(path)
-    with open(path, "rb") as f:
+    hint = f"rebuild an indexed copy with `wmr recover {path} -o FIXED.mcap`"
+    try:
+        f = open(path, "rb")  # noqa: SIM115 (closed below, after the reader is done)
+    except OSError as exc:
+        raise LogError(f"{path}: cannot open: {exc.strerror}") from None
+    with f:
         reader = make_reader(f)
-        summary = reader.get_summary()
+        try:
+            summary = reader.get_summary()
+        except Exception as exc:  # the mcap package raises several kinds on a cut file
+            raise LogError(f"{path}: not a finalised MCAP log ({exc}); {hint}") from None
         if summary is None:
-            raise ValueError(f"{path} has no summary section (truncated?); use recover()")
+            raise LogError(f"{path} has no summary section (truncated?); {hint}")
         counts: dict[str, int] = {}
         stats = summary.statistics
         for cid, ch in summary.channels.items():

@@ -287,7 +287,8 @@ def simulate(
     update_every = max(1, n_steps // 200)
 
     # Recorders that take the flat row skip building a StepSignals every step.
-    row_recorders = [r.record_row for r in recorders if hasattr(r, "record_row")]
+    row_objects = [r for r in recorders if hasattr(r, "record_row")]
+    row_recorders = [r.record_row for r in row_objects]
     step_recorders = [r for r in recorders if not hasattr(r, "record_row")]
     max_err = options.max_position_error
     max_tau = options.max_torque
@@ -362,8 +363,10 @@ def simulate(
     except KeyboardInterrupt:
         interrupted = True
         reason = "interrupted"
-        # Keep exactly the steps the recorders hold, so the log and the result agree.
-        k = recorded
+        # Keep exactly the steps the log holds, so the log and the result agree: a row
+        # recorder counts what it accepted (the interrupt may have come in between).
+        counts = [int(r.rows) for r in row_objects if hasattr(r, "rows")]
+        k = min(counts) if counts else recorded
     finally:
         if bar is not None:
             bar.close()

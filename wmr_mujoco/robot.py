@@ -9,6 +9,10 @@ Everything is read straight from ``qpos``/``qvel`` (never from ``xpos``, which a
 MuJoCo's free joint: ``qpos = (position of the body origin P0 in the world, unit
 quaternion w x y z)``; ``qvel = (linear velocity of P0 in the world frame, angular
 velocity in the body frame)`` (checked in ``tests/test_robot.py``).
+
+:class:`BatchLayout` is the same reading and writing for many robots at once, on the flat
+state and control vectors of ``mujoco.rollout`` (the lockstep batch engine,
+:mod:`wmr_mujoco.lockstep`).
 """
 
 from __future__ import annotations
@@ -223,6 +227,20 @@ class Robot:
         """
         self.data.qfrc_applied[self._qvel_wheels] = np.asarray(tau_d, dtype=float).reshape(2)
 
+    def set_state(self, state: ArrayLike) -> None:
+        """Set the full physics state (``mjSTATE_FULLPHYSICS``, as ``mujoco.rollout``
+        returns it) and re-read the heading; inputs and warnings are left as they are."""
+        mujoco.mj_setState(
+            self.model, self.data, np.asarray(state, dtype=np.float64), BatchLayout.STATE_SPEC
+        )
+        self._phi = self._yaw()
+
+    def get_state(self) -> Array:
+        """The full physics state (``mjSTATE_FULLPHYSICS``), shape ``(nstate,)``."""
+        out = np.empty(mujoco.mj_stateSize(self.model, BatchLayout.STATE_SPEC))
+        mujoco.mj_getState(self.model, self.data, out, BatchLayout.STATE_SPEC)
+        return out
+
     # -- stepping ------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps (``mj_step``) with the current inputs held."""
@@ -251,3 +269,118 @@ class Robot:
         mv = np.zeros(m.nv)
         mujoco.mj_mulM(m, scratch, mv, data.qvel)
         return 0.5 * float(data.qvel @ mv)
+
+
+class BatchLayout:
+    """Where the robot's quantities sit in MuJoCo's flat state and control vectors, so that
+    many robots can be read and driven at once (``mujoco.rollout``).
+
+    States are ``mjSTATE_FULLPHYSICS`` vectors (what ``mujoco.rollout`` takes and returns),
+    controls ``mjSTATE_CTRL | mjSTATE_QFRC_APPLIED`` vectors (:attr:`CONTROL_SPEC`): the
+    wheel torques ``tau`` in ``ctrl`` and ``tau_d`` on the wheel hinges in ``qfrc_applied``,
+    as :meth:`Robot.apply` writes them. Every robot of a batch must have the same layout
+    (the same caster and wheel kind); their numbers (masses, sizes) may differ.
+
+    Args:
+        robot: any robot of the batch.
+
+    Attributes:
+        nstate, ncontrol: lengths of a state and a control vector.
+    """
+
+    STATE_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+
+    def __init__(self, robot: Robot) -> None:
+        m = robot.model
+        self.nstate = int(mujoco.mj_stateSize(m, self.STATE_SPEC))
+        self.ncontrol = int(mujoco.mj_stateSize(m, self.CONTROL_SPEC))
+
+        def offset(spec: int, part: mujoco.mjtState) -> int:
+            # mj_getState concatenates the parts of a spec in the order of their bits.
+            return int(mujoco.mj_stateSize(m, spec & (int(part) - 1)))
+
+        qpos = offset(self.STATE_SPEC, mujoco.mjtState.mjSTATE_QPOS)
+        qvel = offset(self.STATE_SPEC, mujoco.mjtState.mjSTATE_QVEL)
+        self.time = offset(self.STATE_SPEC, mujoco.mjtState.mjSTATE_TIME)
+        self._qvel = slice(qvel, qvel + m.nv)
+        self._root_qpos = qpos + robot._qpos_root
+        self._root_qvel = qvel + robot._qvel_root
+        (ar, al), (sr, sl) = robot._wheel_idx
+        self._wheel_angle = (qpos + ar, qpos + al)
+        self._wheel_speed = (qvel + sr, qvel + sl)
+        ctrl = offset(self.CONTROL_SPEC, mujoco.mjtState.mjSTATE_CTRL)
+        qfrc = offset(self.CONTROL_SPEC, mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+        self._ctrl = (ctrl + robot._ctrl_idx[0], ctrl + robot._ctrl_idx[1])
+        self._qfrc = (qfrc + sr, qfrc + sl)
+        self.signature = (m.nq, m.nv, m.nu, m.na, self.nstate, self.ncontrol)
+        """Sizes that must agree between the robots of one batch."""
+
+    def read(self, states: Array, phi_prev: Array, d: Array) -> tuple[Array, ...]:
+        """:meth:`Robot.read` plus :meth:`Robot.wheels` of ``B`` robots at once.
+
+        Args:
+            states: ``(B, nstate)`` full physics states.
+            phi_prev: ``(B,)`` each robot's previous heading (rad), to unwrap against.
+            d: ``(B,)`` CoM offsets (m).
+
+        Returns:
+            ``(x, y, phi, u, w, slip, wheel_angle_r, wheel_angle_l, wheel_speed_r,
+            wheel_speed_l)``, each ``(B,)``: the same formulas as :meth:`Robot.read`.
+        """
+        i, j = self._root_qpos, self._root_qvel
+        px, py, qw, qx, qy, qz = (states[:, i + k] for k in (0, 1, 3, 4, 5, 6))
+        vx, vy, wx, wy, wz = (states[:, j + k] for k in (0, 1, 3, 4, 5))
+        hx = 1.0 - 2.0 * (qy * qy + qz * qz)
+        hy = 2.0 * (qx * qy + qw * qz)
+        yaw = np.arctan2(hy, hx)
+        phi = phi_prev + ((yaw - phi_prev + math.pi) % (2.0 * math.pi) - math.pi)
+        c, s = np.cos(yaw), np.sin(yaw)
+        w = (
+            2.0 * (qx * qz - qw * qy) * wx
+            + 2.0 * (qy * qz + qw * qx) * wy
+            + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
+        )
+        (ar, al), (sr, sl) = self._wheel_angle, self._wheel_speed
+        return (
+            px + d * hx,
+            py + d * hy,
+            phi,
+            vx * c + vy * s,
+            w,
+            -vx * s + vy * c,
+            states[:, ar],
+            states[:, al],
+            states[:, sr],
+            states[:, sl],
+        )
+
+    def write_controls(
+        self, control: Array, tau_r: Array, tau_l: Array, tau_d_r: Array, tau_d_l: Array
+    ) -> None:
+        """Fill ``control`` ``(B, nstep, ncontrol)``: torques ``(B,)`` held over the
+        ``nstep`` physics steps, disturbances ``(B, nstep)`` per step (N m)."""
+        control[:, :, self._ctrl[0]] = tau_r[:, None]
+        control[:, :, self._ctrl[1]] = tau_l[:, None]
+        control[:, :, self._qfrc[0]] = tau_d_r
+        control[:, :, self._qfrc[1]] = tau_d_l
+
+    def controls_of(self, control: Array) -> tuple[float, float, float, float]:
+        """``(tau_r, tau_l, tau_d_r, tau_d_l)`` of one control vector ``(ncontrol,)``."""
+        return (
+            float(control[self._ctrl[0]]),
+            float(control[self._ctrl[1]]),
+            float(control[self._qfrc[0]]),
+            float(control[self._qfrc[1]]),
+        )
+
+    def warmstart(self, before: Array, after: Array, dt: float) -> Array:
+        """``(B, nv)`` estimate of ``qacc_warmstart`` (the constraint solver's initial guess,
+        which ``mj_step`` leaves at the last ``qacc``) from two consecutive ``(B, nstate)``
+        states: ``(qvel_after - qvel_before) / dt``. ``mujoco.rollout`` does not return it;
+        without it every call would start the solver from zero."""
+        return (after[:, self._qvel] - before[:, self._qvel]) / dt
+
+    def times(self, states: Array) -> Array:
+        """``(B,)`` simulation times (s) of ``(B, nstate)`` states."""
+        return states[:, self.time]

@@ -348,9 +348,14 @@ def run_batch(
 ) -> list[LockstepResult]:
     """Run ``scenarios`` in lockstep groups and return one result per run, in order.
 
+    Runs of the same shape (:func:`group_key`) are split into at least ``nthread`` groups
+    of at most ``max_group`` runs; each group runs in its own thread with a single-threaded
+    ``mujoco.rollout``, which releases the GIL, so one group's physics overlaps another
+    group's Python (the controllers). Callbacks run in the calling thread.
+
     Args:
         scenarios: the runs; every one must be supported (:func:`check_supported`).
-        nthread: threads of ``mujoco.rollout`` (default: the number of cores).
+        nthread: threads (default: the number of cores).
         keep_signals: also keep every signal of every run (memory: ``B x steps x`` 50
             floats; meant for tests and small batches).
         max_group: most runs advanced together.
@@ -361,18 +366,19 @@ def run_batch(
 
     Raises:
         ValueError: a scenario uses a feature the engine does not support.
+        KeyboardInterrupt: after stopping every group; runs not final yet are lost.
     """
+    import queue
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
     from wmr_mujoco import runner
 
     for scn in scenarios:
         check_supported(scn)
     nthread = nthread or os.cpu_count() or 1
     results: dict[int, LockstepResult] = {}
-
-    def done(res: LockstepResult) -> None:
-        results[res.index] = res
-        if on_result is not None:
-            on_result(res)
+    errors: list[tuple[int, BaseException]] = []
 
     groups: dict[Hashable, list[tuple[int, Scenario, Any]]] = {}
     for i, scn in enumerate(scenarios):
@@ -380,15 +386,56 @@ def run_batch(
             dist = runner.build_disturbance(scn)
             key = group_key(scn, dist)
         except Exception as exc:
-            if on_error is None:
-                raise
-            on_error(i, exc)
+            errors.append((i, exc))
             continue
         groups.setdefault(key, []).append((i, scn, dist))
+    chunks: list[list[tuple[int, Scenario, Any]]] = []
     for members in groups.values():
-        for start in range(0, len(members), max_group):
-            chunk = members[start : start + max_group]
-            _Group(chunk, nthread, keep_signals, on_error).run(done)
+        n = max(math.ceil(len(members) / max_group), min(nthread, len(members)))
+        chunks.extend(members[c::n] for c in range(n))
+
+    # Worker threads hand results over through a queue: callbacks (e.g. a database
+    # insert) run here, in the calling thread.
+    inbox: queue.Queue[LockstepResult | tuple[int, BaseException]] = queue.Queue()
+    stop = threading.Event()
+
+    def work(chunk: list[tuple[int, Scenario, Any]]) -> None:
+        def failed(i: int, exc: BaseException) -> None:
+            inbox.put((i, exc))
+
+        _Group(chunk, keep_signals, failed).run(inbox.put, stop)
+
+    def deliver(item: LockstepResult | tuple[int, BaseException]) -> None:
+        if isinstance(item, LockstepResult):
+            results[item.index] = item
+            if on_result is not None:
+                on_result(item)
+        else:
+            errors.append(item)
+
+    def flush_errors() -> None:
+        while errors:
+            i, exc = errors.pop(0)
+            if on_error is None:
+                raise exc
+            on_error(i, exc)
+
+    flush_errors()
+    with ThreadPoolExecutor(max_workers=nthread, thread_name_prefix="wmr-lockstep") as pool:
+        futures = [pool.submit(work, c) for c in chunks]
+        try:
+            while True:
+                try:
+                    deliver(inbox.get(timeout=0.05))
+                except queue.Empty:
+                    if all(f.done() for f in futures) and inbox.empty():
+                        break
+                flush_errors()
+            for f in futures:
+                f.result()  # an exception of the engine itself
+        except BaseException:
+            stop.set()
+            raise
     return [results[i] for i in sorted(results)]
 
 
@@ -398,7 +445,6 @@ class _Group:
     def __init__(
         self,
         members: Sequence[tuple[int, Scenario, Any]],
-        nthread: int,
         keep_signals: bool,
         on_error: Callable[[int, BaseException], None] | None,
     ) -> None:
@@ -461,24 +507,22 @@ class _Group:
         self.controller = _BatchController([s.controller for s in self.scns])
         self.disturbance = _BatchDisturbance([d for _, _, d in ok])
         self.reference = _BatchReference(ref_list, ref_keys)
-        self.nthread = nthread
-        self.datas = [mujoco.MjData(self.models[0]) for _ in range(nthread)]
+        self.datas = [mujoco.MjData(self.models[0])]
         self.keep_signals = keep_signals
 
     # ---------------------------------------------------------------------------------
-    def run(self, done: Callable[[LockstepResult], None]) -> None:
+    def run(self, done: Callable[[LockstepResult], None], stop: Any) -> None:
+        """Advance the group to the end; ``stop`` (a ``threading.Event``) abandons it."""
         if not self.members:
             return
         from mujoco import rollout
 
         # Lanes of stopped runs keep being computed and may hold garbage: no float warnings.
-        with (
-            rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0) as pool,
-            np.errstate(all="ignore"),
-        ):
-            self._loop(pool, done)
+        # nthread=0: the rollout runs in this thread (other groups run in other threads).
+        with rollout.Rollout(nthread=0) as pool, np.errstate(all="ignore"):
+            self._loop(pool, done, stop)
 
-    def _loop(self, pool: Any, done: Callable[[LockstepResult], None]) -> None:
+    def _loop(self, pool: Any, done: Callable[[LockstepResult], None], halt: Any) -> None:
         scns, layout = self.scns, self.layout
         B = len(scns)
         opt = scns[0].sim
@@ -537,6 +581,8 @@ class _Group:
                               chatter, d_hat_last, flat))  # fmt: skip
 
         for k in range(n_steps):
+            if halt.is_set():
+                return
             t = k * cdt
             x, y, ph, u, w, slip, war, wal, wsr, wsl = layout.read(cur, phi, d)
             phi = ph

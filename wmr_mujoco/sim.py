@@ -28,7 +28,6 @@ from numpy.typing import NDArray
 from wmr_mujoco.controllers import Controller
 from wmr_mujoco.disturbances import Disturbance
 from wmr_mujoco.dynamics import ScalarModel
-from wmr_mujoco.kinematic import wrap_angle
 from wmr_mujoco.params import DynamicModel, RobotParams
 from wmr_mujoco.reference import Reference
 from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_WIDTH, StepSignals, split_row
@@ -371,8 +370,8 @@ def simulate(
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall0
-    signals = dict(zip(SIGNAL_NAMES, split_row(flat[:k].T), strict=True))
-    signals = {name: np.ascontiguousarray(v.T) for name, v in signals.items()}
+    # Views of the flat array, not copies: a long run's memory is the one array it keeps.
+    signals = {name: v.T for name, v in zip(SIGNAL_NAMES, split_row(flat[:k].T), strict=True)}
     return SimResult(signals, diverged, reason, interrupted, wall, options, plant_name)
 
 
@@ -401,7 +400,7 @@ def summarize(result: SimResult) -> dict[str, Any]:
     )
     last = t >= t_end - 10.0 - 1e-9
     pos_err = np.hypot(*(result.pose[:, :2] - result.q_r[:, :2]).T) if n else np.empty(0)
-    head_err = np.array([wrap_angle(a) for a in (result.q_r[:, 2] - result.pose[:, 2])])
+    head_err = np.mod(result.q_r[:, 2] - result.pose[:, 2] + np.pi, 2 * np.pi) - np.pi
     vel_err = result.v_star - result.v
     dhat_err = result.tau_d - result.tau_d_hat
     tau = result.tau

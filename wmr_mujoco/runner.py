@@ -172,6 +172,7 @@ def run(
         common: dict[str, Any] = {
             "model_xml": parts.model_xml,
             "display_rate_hz": scn.output["display_rate_hz"],
+            "scene_rate_hz": scn.output["scene_rate_hz"],
             "d": scn.robot.d,
             "reference_path": parts.reference.path(scn.sim.duration),
         }

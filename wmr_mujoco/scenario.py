@@ -296,7 +296,13 @@ SCHEMA: Schema = {
     "output": {
         "log": Field(True, "write run.mcap", boolean),
         "plots": Field(True, "write the paper's figures as PNG", boolean),
-        "display_rate_hz": Field(50.0, "rate of /tf and /scene in the log (Hz)", _POS),
+        "display_rate_hz": Field(50.0, "rate of /tf in the log (Hz)", _POS),
+        "scene_rate_hz": Field(
+            5.0,
+            "rate of /scene (Hz); each message repeats the robot and both paths, so seeking "
+            "works, hence a lower rate than /tf",
+            _POS,
+        ),
         "live_host": Field("127.0.0.1", "host of the live Foxglove WebSocket server", string),
         "live_port": Field(8765, "port of the live Foxglove WebSocket server", integer(0)),
     },

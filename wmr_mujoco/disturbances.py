@@ -13,6 +13,10 @@ Kinds (``disturbance.terms`` in a scenario, summed):
 - ``impulse``: a collision: ``value`` during ``[start, start + duration)``.
 - ``noise``: band-limited Gaussian-like noise of standard deviation ``std`` up to
   ``bandwidth`` Hz (a sum of random-phase sinusoids, evaluable at any ``t``).
+
+Each kind also evaluates B terms of its kind at once (``stack`` their parameters, then
+``evaluate`` at many times), for the lockstep batch engine; the formula stands next to the
+scalar one it must equal (a test checks it).
 """
 
 from __future__ import annotations
@@ -20,9 +24,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 Pair = tuple[float, float]
 
@@ -31,6 +36,14 @@ DISTURBANCE_KINDS = ("sinusoid", "constant", "step", "impulse", "noise")
 
 class Disturbance(Protocol):
     def __call__(self, t: float) -> Pair: ...
+
+
+Array = NDArray[np.float64]
+
+
+def _col(terms: Sequence[Any], name: str) -> Array:
+    """One attribute of B terms of a kind, stacked: ``(B,)`` or ``(B, 2)``."""
+    return np.array([getattr(t, name) for t in terms], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -43,6 +56,19 @@ class Sinusoid:
         a, o, p = self.amplitude, self.omega, self.phase
         return a[0] * math.sin(o[0] * t + p[0]), a[1] * math.sin(o[1] * t + p[1])
 
+    @staticmethod
+    def stack(terms: Sequence[Sinusoid]) -> dict[str, Array]:
+        return {"a": _col(terms, "amplitude"), "o": _col(terms, "omega"), "p": _col(terms, "phase")}
+
+    @staticmethod
+    def evaluate(p: dict[str, Array], times: Array) -> tuple[Array, Array]:
+        """:meth:`__call__` for B stacked terms at ``times`` ``(nstep,)``: two ``(B, nstep)``."""
+        a, o, ph = p["a"], p["o"], p["p"]
+        return (
+            a[:, 0:1] * np.sin(o[:, 0:1] * times + ph[:, 0:1]),
+            a[:, 1:2] * np.sin(o[:, 1:2] * times + ph[:, 1:2]),
+        )
+
 
 @dataclass(frozen=True)
 class Constant:
@@ -50,6 +76,15 @@ class Constant:
 
     def __call__(self, t: float) -> Pair:
         return self.value
+
+    @staticmethod
+    def stack(terms: Sequence[Constant]) -> dict[str, Array]:
+        return {"v": _col(terms, "value")}
+
+    @staticmethod
+    def evaluate(p: dict[str, Array], times: Array) -> tuple[Array, Array]:
+        v, shape = p["v"], (len(p["v"]), len(times))
+        return np.broadcast_to(v[:, 0:1], shape), np.broadcast_to(v[:, 1:2], shape)
 
 
 @dataclass(frozen=True)
@@ -60,6 +95,15 @@ class Step:
     def __call__(self, t: float) -> Pair:
         return self.value if t >= self.start else (0.0, 0.0)
 
+    @staticmethod
+    def stack(terms: Sequence[Step]) -> dict[str, Array]:
+        return {"v": _col(terms, "value"), "start": _col(terms, "start")}
+
+    @staticmethod
+    def evaluate(p: dict[str, Array], times: Array) -> tuple[Array, Array]:
+        on = times >= p["start"][:, None]
+        return np.where(on, p["v"][:, 0:1], 0.0), np.where(on, p["v"][:, 1:2], 0.0)
+
 
 @dataclass(frozen=True)
 class Impulse:
@@ -69,6 +113,16 @@ class Impulse:
 
     def __call__(self, t: float) -> Pair:
         return self.value if self.start <= t < self.start + self.duration else (0.0, 0.0)
+
+    @staticmethod
+    def stack(terms: Sequence[Impulse]) -> dict[str, Array]:
+        starts = _col(terms, "start")
+        return {"v": _col(terms, "value"), "start": starts, "end": starts + _col(terms, "duration")}
+
+    @staticmethod
+    def evaluate(p: dict[str, Array], times: Array) -> tuple[Array, Array]:
+        on = (times >= p["start"][:, None]) & (times < p["end"][:, None])
+        return np.where(on, p["v"][:, 0:1], 0.0), np.where(on, p["v"][:, 1:2], 0.0)
 
 
 class Noise:
@@ -94,6 +148,20 @@ class Noise:
     def __call__(self, t: float) -> Pair:
         v = self._gain * np.cos(self._omega * t + self._theta).sum(axis=1)
         return float(v[0]), float(v[1])
+
+    @staticmethod
+    def stack(terms: Sequence[Noise]) -> dict[str, Array]:
+        return {
+            "gain": np.array([t._gain for t in terms]),  # (B, 2)
+            "omega": np.array([t._omega for t in terms]),  # (B, 2, n_terms)
+            "theta": np.array([t._theta for t in terms]),
+        }
+
+    @staticmethod
+    def evaluate(p: dict[str, Array], times: Array) -> tuple[Array, Array]:
+        phase = p["omega"][:, :, :, None] * times + p["theta"][:, :, :, None]
+        v = p["gain"][:, :, None] * np.cos(phase).sum(axis=2)  # summed as __call__ does
+        return v[:, 0], v[:, 1]
 
 
 class Sum:

@@ -235,42 +235,17 @@ class _BatchController:
 # --------------------------------------------------------------------------- disturbances
 class _BatchDisturbance:
     """The runs' ``tau_d`` on ``(B, nstep)`` arrays: term by term in the order of
-    :class:`~wmr_mujoco.disturbances.Sum`, then the scale. Each term kind is evaluated with
-    the formula of its class in :mod:`wmr_mujoco.disturbances` (a test checks they agree)."""
+    :class:`~wmr_mujoco.disturbances.Sum`, then the scale. Each kind's ``stack`` and
+    ``evaluate`` live in :mod:`wmr_mujoco.disturbances`, next to its scalar formula."""
 
     def __init__(self, dists: Sequence[Any]) -> None:
         parsed = [_disturbance_terms(d) for d in dists]
         self.scale = np.array([s for _, s in parsed])[:, None]
-        self.slots: list[tuple[str, dict[str, Array]]] = []
+        self.slots: list[tuple[Any, dict[str, Array]]] = []
         for i in range(len(parsed[0][0])):
             terms = [p[0][i] for p in parsed]
-            kind = type(terms[0]).__name__
-
-            def col(get: Callable[[Any], Any], terms: list[Any] = terms) -> Array:
-                return np.array([get(t) for t in terms], dtype=np.float64)
-
-            if kind == "Sinusoid":
-                prm = {
-                    "a": col(lambda t: t.amplitude),
-                    "o": col(lambda t: t.omega),
-                    "p": col(lambda t: t.phase),
-                }
-            elif kind == "Constant":
-                prm = {"v": col(lambda t: t.value)}
-            elif kind == "Step":
-                prm = {"v": col(lambda t: t.value), "start": col(lambda t: t.start)}
-            elif kind == "Impulse":
-                prm = {
-                    "v": col(lambda t: t.value),
-                    "start": col(lambda t: t.start),
-                    "end": col(lambda t: t.start + t.duration),
-                }
-            else:  # Noise: its seeded frequencies and phases, (B, 2, n_terms)
-                prm = {
-                    "gain": col(lambda t: t._gain),
-                    "omega": col(lambda t: t._omega),
-                    "theta": col(lambda t: t._theta),
-                }
+            kind = type(terms[0])
+            prm = kind.stack(terms)
             self.slots.append((kind, prm))
 
     def __call__(self, times: NDArray[Any]) -> tuple[Array, Array]:
@@ -278,24 +253,7 @@ class _BatchDisturbance:
         r: Any = 0.0
         l_: Any = 0.0
         for kind, p in self.slots:
-            if kind == "Sinusoid":
-                a, o, ph = p["a"], p["o"], p["p"]
-                vr = a[:, 0:1] * np.sin(o[:, 0:1] * times + ph[:, 0:1])
-                vl = a[:, 1:2] * np.sin(o[:, 1:2] * times + ph[:, 1:2])
-            elif kind == "Constant":
-                vr = np.broadcast_to(p["v"][:, 0:1], (len(p["v"]), len(times)))
-                vl = np.broadcast_to(p["v"][:, 1:2], (len(p["v"]), len(times)))
-            elif kind in ("Step", "Impulse"):
-                on = times >= p["start"][:, None]
-                if kind == "Impulse":
-                    on &= times < p["end"][:, None]
-                vr = np.where(on, p["v"][:, 0:1], 0.0)
-                vl = np.where(on, p["v"][:, 1:2], 0.0)
-            else:
-                phase = p["omega"][:, :, :, None] * times + p["theta"][:, :, :, None]
-                sums = np.cos(phase).sum(axis=2)  # (B, 2, nstep), summed as Noise does
-                v = p["gain"][:, :, None] * sums
-                vr, vl = v[:, 0], v[:, 1]
+            vr, vl = kind.evaluate(p, times)
             r = r + vr
             l_ = l_ + vl
         n = (len(self.scale), len(times))

@@ -143,8 +143,9 @@ from wmr_mujoco import runner, scenario
 scn = scenario.load("paper-disturbance", ["sim.duration={duration}"])
 with tempfile.TemporaryDirectory() as tmp:
     runner.run(scn, pathlib.Path(tmp) / "run", log=True, plots=False)
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-      resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+# VmHWM, not ru_maxrss: ru_maxrss survives exec, so it would report the parent's peak.
+hwm = next(l for l in open("/proc/self/status") if l.startswith("VmHWM")).split()[1]
+print(hwm, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=3600).stdout.split()  # fmt: skip

@@ -119,8 +119,8 @@ def test_wmr_layout_writes_json(tmp_path: Path):
     assert isinstance(json.loads(out.read_text()), dict)
 
 
-def test_ctrl_c_keeps_an_indexed_log_and_a_summary(tmp_path: Path):
-    out = tmp_path / "interrupted"
+def interrupted_run(out: Path, signum: int) -> tuple[subprocess.Popen[str], str]:
+    """Start a long `wmr run`, send ``signum`` once it is writing its log, wait for it."""
     proc = subprocess.Popen(
         [*WMR, "run", "paper-disturbance", "--set", "sim.duration=600", "--no-plots",
          "--out", str(out)],
@@ -131,15 +131,23 @@ def test_ctrl_c_keeps_an_indexed_log_and_a_summary(tmp_path: Path):
     while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 300_000):
         time.sleep(0.1)
     assert log.exists(), "the run never started writing"
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     _, stderr = proc.communicate(timeout=120)
+    return proc, stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl_c", "sigterm"])
+def test_interrupt_keeps_an_indexed_log_and_a_summary(tmp_path: Path, signum: int):
+    """Ctrl-C and SIGTERM: exit 130, summary.json says interrupted, log indexed and equal."""
+    out = tmp_path / "interrupted"
+    proc, stderr = interrupted_run(out, signum)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True
     steps = round(summary["duration_s"] * 1000)
     assert 0 < steps < 600_000
-    counts = mcap_counts(log)
+    counts = mcap_counts(out / "run.mcap")
     assert counts["/wmr/state"] == steps  # every recorded step, nothing half-written
 
 
@@ -155,25 +163,6 @@ def test_diverged_run_still_leaves_an_indexed_log(tmp_path: Path):
     steps = round(summary["duration_s"] * 1000)
     assert 0 < steps < 3000
     assert mcap_counts(out / "run.mcap")["/wmr/state"] == steps
-
-
-def test_sigterm_ends_a_run_like_ctrl_c(tmp_path: Path):
-    out = tmp_path / "terminated"
-    proc = subprocess.Popen(
-        [*WMR, "run", "paper-disturbance", "--set", "sim.duration=600", "--no-plots",
-         "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    log = out / "run.mcap"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 300_000):
-        time.sleep(0.1)
-    proc.send_signal(signal.SIGTERM)
-    _, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130, stderr
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["interrupted"] is True
-    assert mcap_counts(log)["/wmr/state"] == round(summary["duration_s"] * 1000)
 
 
 def test_wmr_recover_rebuilds_a_cut_log(logged_run: Path, tmp_path: Path):

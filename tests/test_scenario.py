@@ -194,17 +194,6 @@ def test_cli_run_writes_summary_and_never_overwrites(tmp_path):
     assert again.returncode == 2 and "not empty" in again.stderr
 
 
-def test_cli_diverged_run_exits_1_and_keeps_summary(tmp_path):
-    out = tmp_path / "div"
-    proc = run_cli(
-        "run", "paper-disturbance", "--plant", "analytic", "--set", "sim.duration=3",
-        "--set", "controller.torque.realisation=naive", "--no-plots", "--out", str(out),
-    )  # fmt: skip
-    assert proc.returncode == 1, proc.stderr
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["diverged"] is True and summary["divergence_reason"]
-
-
 def test_cli_scenarios_lists_and_shows():
     proc = run_cli("scenarios")
     assert proc.returncode == 0

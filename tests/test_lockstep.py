@@ -57,6 +57,22 @@ CASES = {
         ["controller.type=computed_torque", "controller.torque.tau_max=12.0"],
     ),
     "figure-eight": ("figure-eight", []),
+    "smc-sign": ("paper-disturbance", ["controller.type=smc"]),
+    "realisation-drop": ("paper-disturbance", ["controller.torque.realisation=drop"]),
+    "realisation-filtered": ("paper-disturbance", ["controller.torque.realisation=filtered"]),
+    "printed-law": ("paper-disturbance", ["controller.kinematic.d_hat_law=printed"]),
+    "fixed-law-physical-model": (
+        "paper-uncertain",
+        [
+            "controller.kinematic.d_hat_law=fixed",
+            "controller.kinematic.d_hat0=0.25",
+            "controller.model=physical",
+        ],
+    ),
+    "printed-model-swivel": ("paper-nominal", ["controller.model=printed", "robot.caster=swivel"]),
+    "line": ("paper-nominal", ["reference.kind=line"]),
+    "waypoints": ("waypoints", []),
+    "collision": ("collision", ["disturbance.terms.0.start=0.7"]),
     "circle-delay": ("circle", ["sim.sensor.delay=0.002"]),
     "noise-and-step": (
         "paper-disturbance",
@@ -257,3 +273,16 @@ def test_replay_names_a_mujoco_warning() -> None:
     assert reason.startswith("MuJoCo warning: ")
     assert "mjWARN_BADQVEL" in reason
     assert mujoco.mjtWarning.mjWARN_BADQVEL.name in reason
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper-disturbance", "paper-uncertain"])
+def test_paper_cases_over_60_s_give_the_plain_runners_summary(name) -> None:
+    """The full paper scenarios: every summary metric within SUMMARY_RTOL of the plain runner."""
+    scn = scenario.load(name)
+    plain = runner.run(scn)
+    (ls,) = lockstep.run_batch([scn], nthread=1)
+    want, got = _numbers(plain.summary), _numbers(ls.summary)
+    assert set(want) == set(got)
+    for key, v in want.items():
+        assert got[key] == pytest.approx(v, rel=SUMMARY_RTOL, abs=1e-12), key

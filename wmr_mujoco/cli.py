@@ -77,9 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--engine",
         choices=("pool", "lockstep", "auto"),
         default="pool",
-        help="local execution: a process pool running one run per worker (default), the "
-        "lockstep engine (all runs advanced together, controllers vectorised), or auto "
-        "(lockstep when it supports every run and --save-logs is off)",
+        help="local execution: a process pool running one run per worker (default: "
+        "progress and Ctrl-C run by run), the lockstep engine (all runs advanced together, "
+        "controllers vectorised: about 4x the throughput, but a group of runs finishes "
+        "together), or auto (lockstep when it supports every run and --save-logs is off)",
     )
 
     p = sub.add_parser("compare", help="compare a logged run with the analytic models")

@@ -25,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 
 from wmr_mujoco.dynamics import ScalarModel
 from wmr_mujoco.kinematic import AdaptiveKinematicController, DHatLaw
@@ -46,8 +46,7 @@ Pair = tuple[float, float]
 Triple = tuple[float, float, float]
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """What a controller returns each control period (SI units, wheel pairs ``[right, left]``).
 
     Attributes:

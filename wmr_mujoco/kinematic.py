@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 
@@ -126,8 +126,7 @@ def d_hat_rate(law: DHatLaw, e3: float, u: float, u_r: float, ops: Ops = SCALAR_
     return (u_r * c3 - u) * (1.0 - c3) + sign * u_r * s3 * s3
 
 
-@dataclass(frozen=True)
-class KinematicCommand:
+class KinematicCommand(NamedTuple):
     """Output of one kinematic step.
 
     Attributes:

@@ -44,8 +44,7 @@ explains the :class:`~wmr_mujoco.kinematic.Ops` namespaces).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal, get_args
+from typing import Literal, NamedTuple, get_args
 
 from wmr_mujoco.dynamics import ScalarModel
 from wmr_mujoco.kinematic import SCALAR_OPS, Ops
@@ -58,8 +57,7 @@ FEEDBACKS: tuple[Feedback, ...] = get_args(Feedback)
 Pair = tuple[float, float]
 
 
-@dataclass(frozen=True)
-class TorqueOutput:
+class TorqueOutput(NamedTuple):
     """One torque-loop step. Torques in N m, ``[right, left]``.
 
     Attributes:

@@ -211,6 +211,15 @@ class Robot:
         qfrc[dr] = tau_d_r
         qfrc[dl] = tau_d_l
 
+    def advance(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
+        """:meth:`apply` these inputs and take one ``mj_step``: the runner's per-step path.
+
+        Unlike :meth:`step` it leaves the heading to be unwrapped by the next :meth:`read`
+        (the runner reads every control period, far less than half a turn).
+        """
+        self.apply(tau_r, tau_l, tau_d_r, tau_d_l)
+        mujoco.mj_step(self.model, self.data)
+
     def has_warnings(self) -> bool:
         """Whether MuJoCo raised any warning since the last reset (cheap: every step)."""
         return self._warning_counts.tobytes() != self._no_warnings

@@ -68,8 +68,7 @@ class MujocoPlant:
         return self.robot.read() + self.robot.wheels()
 
     def step(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
-        self.robot.apply(tau_r, tau_l, tau_d_r, tau_d_l)
-        self.robot.step(1)
+        self.robot.advance(tau_r, tau_l, tau_d_r, tau_d_l)
 
     def problem(self) -> str | None:
         if not self.robot.has_warnings():
@@ -328,16 +327,18 @@ def simulate(
                 tau_r, tau_l, *out.tau_eq, *out.tau_fb, *out.tau_comp, *tau_d,
                 *out.tau_d_hat, slip,
             )  # fmt: skip
-            for record_row in row_recorders:
-                record_row(flat[k])
+            if row_recorders:
+                row = flat[k]
+                for record_row in row_recorders:
+                    record_row(row)
             if step_recorders:
                 sig = StepSignals(*split_row(flat[k]))
                 for rec in step_recorders:
                     rec.record(sig)
             recorded = k + 1
-            # Divergence: non-finite values, error or torque beyond the bounds.
-            if not (isfinite(x) and isfinite(y) and isfinite(phi) and isfinite(u)
-                    and isfinite(w) and isfinite(tau_r) and isfinite(tau_l)):  # fmt: skip
+            # Divergence: non-finite values, error or torque beyond the bounds. A sum is
+            # non-finite when any term is (NaN and inf propagate).
+            if not isfinite(x + y + phi + u + w + tau_r + tau_l):
                 reason = "non-finite state or torque"
             elif (err := math.hypot(x - x_r, y - y_r)) > max_err:
                 reason = f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"

@@ -1649,35 +1649,83 @@ def load(path: str | os.PathLike[str]) -> Log:
         json_topics = [
             ch.topic for ch in summary.channels.values() if ch.message_encoding == "json"
         ]
-        rows: dict[str, list[dict[str, float]]] = {t: [] for t in json_topics}
-        times: dict[str, list[int]] = {t: [] for t in json_topics}
+        tables = {t: _Table() for t in json_topics}
         schema_names: dict[str, str] = {}
+        # File order, not log-time order (mcap's merge heap cost more than the decoding);
+        # each channel is sorted by log time below.
         for schema, channel, message in reader.iter_messages(
-            topics=json_topics, log_time_order=True
+            topics=json_topics, log_time_order=False
         ):
             schema_names.setdefault(channel.topic, schema.name if schema else "")
-            obj = json.loads(message.data)
-            flat: dict[str, float] = {}
-            _flatten(obj, "", flat)
-            for item in obj.get("nonfinite", ()):
-                key, _, value = str(item).partition("=")
-                flat[key] = float(value)
-            rows[channel.topic].append(flat)
-            times[channel.topic].append(message.log_time)
+            tables[channel.topic].add(orjson.loads(message.data), message.log_time)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
-    channels: dict[str, ChannelData] = {}
-    for topic in json_topics:
-        keys: dict[str, None] = {}
-        for r in rows[topic]:
-            keys.update(dict.fromkeys(r))
-        columns = {
-            k: np.array([r.get(k, math.nan) for r in rows[topic]], dtype=np.float64) for k in keys
-        }
-        channels[topic] = ChannelData(
-            topic, schema_names.get(topic, ""), np.array(times[topic], dtype=np.int64), columns
-        )
+    channels = {
+        topic: tables[topic].channel(topic, schema_names.get(topic, "")) for topic in json_topics
+    }
     return Log(path, channels, metadata, attachments, counts)
+
+
+class _Table:
+    """The messages of one JSON channel as rows of numbers, fast for a fixed layout.
+
+    The dotted paths of the first message's numeric leaves fix the columns; a message of
+    that layout is read by indexing alone. Anything else (a ``nonfinite`` list, other keys)
+    goes through :func:`_flatten`, and its keys get columns too (NaN elsewhere).
+    """
+
+    def __init__(self) -> None:
+        self.paths: list[tuple[str, ...]] | None = None
+        self.rows: list[list[float] | dict[str, float]] = []
+        self.times: list[int] = []
+
+    def add(self, obj: dict[str, Any], log_time: int) -> None:
+        if self.paths is None:
+            flat: dict[str, float] = {}
+            _flatten(obj, "", flat)
+            self.paths = [tuple(k.split(".")) for k in flat]
+        self.times.append(log_time)
+        if "nonfinite" not in obj:
+            try:
+                self.rows.append([_leaf(obj, p) for p in self.paths])
+                return
+            except (KeyError, TypeError):
+                pass
+        flat = {}
+        _flatten(obj, "", flat)
+        for item in obj.get("nonfinite", ()):
+            key, _, value = str(item).partition("=")
+            flat[key] = float(value)
+        self.rows.append(flat)
+
+    def channel(self, topic: str, schema_name: str) -> ChannelData:
+        keys = [".".join(p) for p in self.paths or []]
+        extra: dict[str, None] = {}
+        for r in self.rows:
+            if isinstance(r, dict):
+                extra.update(dict.fromkeys(k for k in r if k not in extra))
+        names = keys + [k for k in extra if k not in set(keys)]
+        index = {k: i for i, k in enumerate(names)}
+        data = np.full((len(self.rows), len(names)), np.nan)
+        for i, r in enumerate(self.rows):
+            if isinstance(r, dict):
+                for k, v in r.items():
+                    data[i, index[k]] = v
+            else:
+                data[i, : len(r)] = r
+        times = np.array(self.times, dtype=np.int64)
+        order = np.argsort(times, kind="stable")
+        data, times = data[order], times[order]
+        return ChannelData(topic, schema_name, times, {k: data[:, index[k]] for k in names})
+
+
+def _leaf(obj: Mapping[str, Any], path: tuple[str, ...]) -> float:
+    value: Any = obj
+    for key in path:
+        value = value[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(path)
+    return float(value)
 
 
 # --------------------------------------------------------------------------------------

@@ -164,6 +164,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         out = runner.default_out_dir(scn.name, plant)
     _, _, text = scenario.read_table(args.scenario)
+    if args.live:
+        host, port = scn.output["live_host"], scn.output["live_port"]
+        print(
+            f"live: Foxglove WebSocket server on ws://{host}:{port} at real-time pace "
+            "(Foxglove: Open connection -> Foxglove WebSocket)",
+            file=sys.stderr,
+        )
     outcome = runner.run(
         scn,
         out,

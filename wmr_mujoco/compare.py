@@ -59,6 +59,7 @@ from numpy.typing import NDArray
 
 from wmr_mujoco import dynamics
 from wmr_mujoco.params import DYNAMIC_MODELS, DynamicModel, RobotParams
+from wmr_mujoco.plots import stacked_figure
 from wmr_mujoco.recording import Log, load
 from wmr_mujoco.scenario import Scenario, from_table
 from wmr_mujoco.sim import SimResult, summarize
@@ -460,13 +461,8 @@ def uncertainty(run: LoggedRun) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- figures
 def _figure(rows: int, title: str, height: float) -> tuple[Figure, list[Any]]:
-    fig = Figure(figsize=(8.0, height), dpi=_DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = [fig.add_subplot(rows, 1, i + 1) for i in range(rows)]
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(title)
-    return fig, axes
+    # Residual panels mix u' and w' and the drift panels windows, not one time axis each.
+    return stacked_figure(rows, title, height, sharex=False)
 
 
 def _plot_residual(path: Path, t: Array, series: tuple[Array, ...], model: str, name: str) -> Path:

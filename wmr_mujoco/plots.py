@@ -51,15 +51,23 @@ _TRUE = TRAVELLED_RGBA[:3]
 _DPI = 120
 
 
-def _figure(rows: int, title: str, height: float) -> tuple[Figure, list[Axes]]:
+def stacked_figure(
+    rows: int, title: str, height: float, *, sharex: bool = True
+) -> tuple[Figure, list[Axes]]:
+    """A headless (Agg) figure of ``rows`` gridded panels, one above the other, 8 in wide.
+
+    With ``sharex`` the panels share the x axis (time) and only the bottom one is labelled.
+    Also used by :mod:`wmr_mujoco.compare` and :mod:`wmr_mujoco.reproduce`.
+    """
     fig = Figure(figsize=(8.0, height), dpi=_DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = [fig.add_subplot(rows, 1, i + 1) for i in range(rows)]
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    for ax in axes[:-1]:
-        ax.sharex(axes[-1])
-        ax.tick_params(labelbottom=False)
+    if sharex:
+        for ax in axes[:-1]:
+            ax.sharex(axes[-1])
+            ax.tick_params(labelbottom=False)
     fig.suptitle(title)
     return fig, axes
 
@@ -122,7 +130,7 @@ def plot_run(
     written.append(_save(fig, out / "trajectory.png"))
 
     # Tracking errors (figs. 3b, 7b).
-    fig, axes = _figure(3, f"{name}: tracking errors (eq. 5)", 6.5)
+    fig, axes = stacked_figure(3, f"{name}: tracking errors (eq. 5)", 6.5)
     for ax, i, label in zip(axes, range(3), ("$e_1$ (m)", "$e_2$ (m)", "$e_3$ (rad)"), strict=True):
         ax.plot(t, sig["e"][:, i], color=_TRUE)
         ax.axhline(0.0, color="k", lw=0.6)
@@ -131,7 +139,7 @@ def plot_run(
     written.append(_save(fig, out / "errors.png"))
 
     # Velocities against the kinematic command (figs. 4, 8).
-    fig, axes = _figure(2, f"{name}: velocities and commands (eq. 9)", 5.5)
+    fig, axes = stacked_figure(2, f"{name}: velocities and commands (eq. 9)", 5.5)
     for ax, i, sym, unit in zip(axes, range(2), ("u", "w"), ("m/s", "rad/s"), strict=True):
         ax.plot(t, sig["v_star"][:, i], "--", color=_REF, label=f"${sym}^*$")
         ax.plot(t, sig["v"][:, i], color=_TRUE, label=f"${sym}$")
@@ -141,7 +149,7 @@ def plot_run(
     written.append(_save(fig, out / "velocities.png"))
 
     # Disturbance and its estimate (figs. 5, 9).
-    fig, axes = _figure(2, f"{name}: disturbance and estimate (eq. 23)", 5.5)
+    fig, axes = stacked_figure(2, f"{name}: disturbance and estimate (eq. 23)", 5.5)
     for ax, i, side in zip(axes, range(2), ("right", "left"), strict=True):
         ax.plot(t, sig["tau_d"][:, i], color=_TRUE, label=rf"$\tau_d$ {side}")
         ax.plot(t, sig["tau_d_hat"][:, i], "--", color=_REF, label=rf"$\hat\tau_d$ {side}")
@@ -151,7 +159,7 @@ def plot_run(
     written.append(_save(fig, out / "disturbance.png"))
 
     # Wheel torques (fig. 6).
-    fig, axes = _figure(2, f"{name}: wheel torques", 5.5)
+    fig, axes = stacked_figure(2, f"{name}: wheel torques", 5.5)
     for ax, i, side in zip(axes, range(2), ("right", "left"), strict=True):
         ax.plot(t, sig["tau"][:, i], color=_TRUE, label=rf"$\tau$ {side} (applied)")
         ax.set_ylabel(f"{side} wheel (N m)")
@@ -160,7 +168,7 @@ def plot_run(
     written.append(_save(fig, out / "torques.png"))
 
     # The adaptive estimate of d (eq. 10): NOTES item 3, it need not converge to d.
-    fig, axes = _figure(1, f"{name}: estimate of d (eq. 10)", 4.0)
+    fig, axes = stacked_figure(1, f"{name}: estimate of d (eq. 10)", 4.0)
     axes[0].plot(t, sig["d_hat"], color=_REF, label=r"$\hat d$")
     d = _true_d(log)
     if d is not None:
@@ -170,7 +178,7 @@ def plot_run(
     written.append(_save(fig, out / "d_hat.png"))
 
     # Sliding surface (eq. 12).
-    fig, axes = _figure(2, f"{name}: sliding surface (eq. 12)", 5.5)
+    fig, axes = stacked_figure(2, f"{name}: sliding surface (eq. 12)", 5.5)
     for ax, i in zip(axes, range(2), strict=True):
         ax.plot(t, sig["s"][:, i], color=_TRUE)
         ax.axhline(0.0, color="k", lw=0.6)

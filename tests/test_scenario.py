@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wmr_mujoco import runner, scenario
@@ -228,3 +229,12 @@ def test_python_api_main_returns_exit_code(tmp_path, capsys):
     )  # fmt: skip
     assert code == 0
     assert "paper-nominal" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_every_bundled_scenario_is_deterministic(name):
+    """The same scenario and seed give bit-identical signals (MuJoCo plant, 1 s)."""
+    scn = scenario.load(name, ["sim.duration=1", "sim.seed=11"])
+    a, b = runner.run(scn).result, runner.run(scn).result
+    for key in a.signals:
+        assert np.array_equal(a.signals[key], b.signals[key]), key

@@ -448,7 +448,6 @@ def test_line_and_scatter_plots(tmp_path: Path, capsys: pytest.CaptureFixture[st
 def test_save_logs_writes_one_mcap_per_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    pytest.importorskip("wmr_mujoco.recording")
     out = tmp_path / "b"
     rc, _, _ = wmr_batch(capsys, "--vary", "robot.m_c=30,40", *FAST, "--out", str(out),
                          "--save-logs")  # fmt: skip

@@ -58,6 +58,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from wmr_mujoco import dynamics
+from wmr_mujoco.kinematic import wrap_angle
 from wmr_mujoco.params import DYNAMIC_MODELS, DynamicModel, RobotParams
 from wmr_mujoco.plots import stacked_figure
 from wmr_mujoco.recording import Log, load
@@ -265,11 +266,6 @@ def _best_model(one_step: Mapping[str, Any]) -> str:
 
 
 # --------------------------------------------------------------------------- (b) drift
-def _wrap(a: Array) -> Array:
-    """Angles wrapped to ``[-pi, pi)`` (rad)."""
-    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
-
-
 def _disturbance_per_substep(run: LoggedRun) -> Array:
     """``tau_d`` at every physics step, shape ``(N, substeps, 2)`` (N m).
 
@@ -338,7 +334,7 @@ def open_loop_drift(
     end = starts + n_win_steps
     err = {
         "position_m": np.hypot(*(x[:, :2] - sig["pose"][end, :2]).T),
-        "heading_rad": _wrap(x[:, 2] - sig["pose"][end, 2]),
+        "heading_rad": wrap_angle(x[:, 2] - sig["pose"][end, 2]),
         "u_m_s": x[:, 3] - sig["v"][end, 0],
         "w_rad_s": x[:, 4] - sig["v"][end, 1],
     }
@@ -402,7 +398,7 @@ def closed_loop(run: LoggedRun, model: DynamicModel) -> dict[str, Any]:
     n = min(len(res), len(run))
     logged = run.signals
     dpos = np.hypot(*(res.pose[:n, :2] - logged["pose"][:n, :2]).T)
-    dhead = _wrap(res.pose[:n, 2] - logged["pose"][:n, 2])
+    dhead = wrap_angle(res.pose[:n, 2] - logged["pose"][:n, 2])
     dv = res.v[:n] - logged["v"][:n]
     summary = outcome.summary
     mine = _logged_summary(run)

@@ -24,9 +24,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, NamedTuple, get_args
+from typing import Any, Literal, NamedTuple, TypeVar, get_args
 
 import numpy as np
+from numpy.typing import NDArray
 
 DHatLaw = Literal["corrected", "printed", "fixed"]
 D_HAT_LAWS: tuple[DHatLaw, ...] = get_args(DHatLaw)
@@ -75,8 +76,15 @@ ARRAY_OPS = Ops(np.cos, np.sin, np.sign, _array_sat, np.clip, lambda v: np.asarr
 """numpy arrays of shape ``(B,)``, one entry per robot (:mod:`wmr_mujoco.lockstep`)."""
 
 
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped to ``[-pi, pi)`` (rad)."""
+_Angle = TypeVar("_Angle", float, "NDArray[np.float64]")
+
+
+def wrap_angle(a: _Angle) -> _Angle:
+    """``a`` wrapped to ``[-pi, pi)`` (rad); a float or an array, elementwise.
+
+    The one angle wrap of the package: the tracking error e3 (eq. 5), heading unwrapping in
+    :mod:`wmr_mujoco.robot`, heading errors in the metrics, comparison and report.
+    """
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 

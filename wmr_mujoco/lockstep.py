@@ -62,7 +62,7 @@ from numpy.typing import NDArray
 from wmr_mujoco.controllers import BUILTIN_CONTROLLERS, ControllerSpec
 from wmr_mujoco.disturbances import Constant, Impulse, Noise, Scaled, Sinusoid, Step, Sum
 from wmr_mujoco.dynamics import ScalarModel
-from wmr_mujoco.kinematic import ARRAY_OPS, AdaptiveKinematicController
+from wmr_mujoco.kinematic import ARRAY_OPS, AdaptiveKinematicController, wrap_angle
 from wmr_mujoco.reference import PathReference
 from wmr_mujoco.scenario import Scenario
 from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_WIDTH, split_row
@@ -576,7 +576,7 @@ class _Group:
             pos_err = np.hypot(ex, ey)
             ring_row = ring[k % window]
             ring_row[0] = pos_err
-            ring_row[1] = (phi_r - ph + math.pi) % (2.0 * math.pi) - math.pi
+            ring_row[1] = wrap_angle(phi_r - ph)
             ring_row[2] = td_r[:, 0] - tdh_r
             ring_row[3] = td_l[:, 0] - tdh_l
             sum_pos2 += pos_err * pos_err

@@ -36,6 +36,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from wmr_mujoco import runner, scenario
+from wmr_mujoco.kinematic import wrap_angle
 from wmr_mujoco.runner import write_json
 
 __all__ = ["CASES", "PLANTS", "Case", "fit_sinusoid", "reproduce"]
@@ -123,10 +124,6 @@ def _rms(x: Array) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _position_error(sig: Mapping[str, Array]) -> Array:
     return np.asarray(np.hypot(*(sig["pose"][:, :2] - sig["q_r"][:, :2]).T))
 
@@ -191,7 +188,7 @@ def _claim2(run: _Run, duration: float) -> dict[str, Any]:
         a_hat, p_hat, c_hat = fit_sinusoid(t[last], th, run.omega[j])
         out["relative_error_rms"].append(_rms(td - th) / _rms(td))
         out["gain"].append(a_hat / a_true)
-        out["lag_rad"].append(_wrap(p_true - p_hat))  # > 0: the estimate lags
+        out["lag_rad"].append(wrap_angle(p_true - p_hat))  # > 0: the estimate lags
         out["offset_Nm"].append(c_hat)
     return out
 

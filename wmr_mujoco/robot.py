@@ -23,6 +23,8 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wmr_mujoco.kinematic import wrap_angle
+
 Array = NDArray[np.float64]
 
 # mjtWarning names indexed by value (data.warning[i] counts warning i).
@@ -31,11 +33,6 @@ _WARNING_NAMES = [
     for name, _ in sorted(mujoco.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
     if name != "mjNWARNING"
 ]
-
-
-def _wrap(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Robot:
@@ -157,7 +154,7 @@ class Robot:
         yaw = math.atan2(hy, hx)
         # Unwrap against the last reading, so that callers stepping MuJoCo themselves
         # (e.g. MuJoCo's control callback) see a continuous heading too.
-        phi = self._phi + _wrap(yaw - self._phi)
+        phi = self._phi + wrap_angle(yaw - self._phi)
         self._phi = phi
         c, s = math.cos(yaw), math.sin(yaw)
         # World angular velocity z = third row of R times the body-frame angular velocity.
@@ -257,7 +254,7 @@ class Robot:
             raise ValueError(f"n must be >= 0, got {n}")
         if n:
             mujoco.mj_step(self.model, self.data, n)
-            self._phi += _wrap(self._yaw() - self._phi)
+            self._phi += wrap_angle(self._yaw() - self._phi)
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings since the last reset, ``{mjtWarning name: count}`` (nonzero only)."""
@@ -343,7 +340,7 @@ class BatchLayout:
         hx = 1.0 - 2.0 * (qy * qy + qz * qz)
         hy = 2.0 * (qx * qy + qw * qz)
         yaw = np.arctan2(hy, hx)
-        phi = phi_prev + ((yaw - phi_prev + math.pi) % (2.0 * math.pi) - math.pi)
+        phi = phi_prev + wrap_angle(yaw - phi_prev)
         c, s = np.cos(yaw), np.sin(yaw)
         w = (
             2.0 * (qx * qz - qw * qy) * wx

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from wmr_mujoco.controllers import Controller
 from wmr_mujoco.disturbances import Disturbance
 from wmr_mujoco.dynamics import ScalarModel
+from wmr_mujoco.kinematic import wrap_angle
 from wmr_mujoco.params import DynamicModel, RobotParams
 from wmr_mujoco.reference import Reference
 from wmr_mujoco.signals import SIGNAL_NAMES, SIGNAL_WIDTH, StepSignals, split_row
@@ -401,7 +402,7 @@ def summarize(result: SimResult) -> dict[str, Any]:
     )
     last = t >= t_end - 10.0 - 1e-9
     pos_err = np.hypot(*(result.pose[:, :2] - result.q_r[:, :2]).T) if n else np.empty(0)
-    head_err = np.mod(result.q_r[:, 2] - result.pose[:, 2] + np.pi, 2 * np.pi) - np.pi
+    head_err = wrap_angle(result.q_r[:, 2] - result.pose[:, 2])
     vel_err = result.v_star - result.v
     dhat_err = result.tau_d - result.tau_d_hat
     tau = result.tau

@@ -52,19 +52,27 @@ _DPI = 120
 
 
 def stacked_figure(
-    rows: int, title: str, height: float, *, sharex: bool = True
+    rows: int,
+    title: str,
+    height: float,
+    *,
+    cols: int = 1,
+    width: float = 8.0,
+    dpi: int = _DPI,
+    sharex: bool = True,
 ) -> tuple[Figure, list[Axes]]:
-    """A headless (Agg) figure of ``rows`` gridded panels, one above the other, 8 in wide.
+    """A headless (Agg) figure of ``rows x cols`` gridded panels (sizes in inches).
 
-    With ``sharex`` the panels share the x axis (time) and only the bottom one is labelled.
-    Also used by :mod:`wmr_mujoco.compare` and :mod:`wmr_mujoco.reproduce`.
+    With ``sharex`` (one column only) the panels share the x axis (time) and only the
+    bottom one is labelled. Also used by :mod:`wmr_mujoco.compare` and
+    :mod:`wmr_mujoco.reproduce`.
     """
-    fig = Figure(figsize=(8.0, height), dpi=_DPI, layout="constrained")
+    fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = [fig.add_subplot(rows, 1, i + 1) for i in range(rows)]
+    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(rows * cols)]
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    if sharex:
+    if sharex and cols == 1:
         for ax in axes[:-1]:
             ax.sharex(axes[-1])
             ax.tick_params(labelbottom=False)

@@ -31,12 +31,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from wmr_mujoco import runner, scenario
 from wmr_mujoco.kinematic import wrap_angle
+from wmr_mujoco.plots import plot_run, stacked_figure
 from wmr_mujoco.runner import write_json
 
 __all__ = ["CASES", "PLANTS", "Case", "fit_sinusoid", "reproduce"]
@@ -319,13 +319,7 @@ def _verdict_3(c: Mapping[str, Any]) -> str:
 
 # --------------------------------------------------------------------------- figures
 def _fig(rows: int, title: str, height: float, cols: int = 1) -> tuple[Figure, list[Any]]:
-    fig = Figure(figsize=(9.0, height), dpi=_DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(rows * cols)]
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(title)
-    return fig, axes
+    return stacked_figure(rows, title, height, cols=cols, width=9.0, dpi=_DPI, sharex=False)
 
 
 def _figures(runs: Sequence[_Run], out: Path, duration: float) -> dict[str, Path]:
@@ -815,7 +809,6 @@ def _versions() -> dict[str, str]:
 
 
 def _one(case: Case, plant: str, out: Path, duration: float | None, echo: bool) -> _Run:
-    from wmr_mujoco.plots import plot_run
 
     scn = scenario.load(case.scenario).with_overrides(dict(case.sets))
     if duration is not None:

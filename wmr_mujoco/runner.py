@@ -169,14 +169,17 @@ def run(
             from wmr_mujoco.recording import LiveOptions
 
             live_opts = LiveOptions(host=scn.output["live_host"], port=scn.output["live_port"])
-        common: dict[str, Any] = {
-            "model_xml": parts.model_xml,
-            "display_rate_hz": scn.output["display_rate_hz"],
-            "scene_rate_hz": scn.output["scene_rate_hz"],
-            "d": scn.robot.d,
-            "reference_path": parts.reference.path(scn.sim.duration),
-        }
-        if out is not None and do_log:
+        logging = out is not None and do_log
+        common: dict[str, Any] = {}
+        if logging or live_opts is not None:  # the drawn path costs 500 reference samples
+            common = {
+                "model_xml": parts.model_xml,
+                "display_rate_hz": scn.output["display_rate_hz"],
+                "scene_rate_hz": scn.output["scene_rate_hz"],
+                "d": scn.robot.d,
+                "reference_path": parts.reference.path(scn.sim.duration),
+            }
+        if logging and out is not None:
             from wmr_mujoco.recording import BackgroundMcapRecorder, McapRecorder
 
             mcap_path = out / "run.mcap"

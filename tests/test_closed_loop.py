@@ -22,7 +22,7 @@ from wmr_mujoco.controllers import (
 )
 from wmr_mujoco.disturbances import Constant, Impulse, Noise, Scaled, Sinusoid, Step, Sum
 from wmr_mujoco.dynamics import ScalarModel, acceleration, inverse_dynamics, kinematics
-from wmr_mujoco.kinematic import d_hat_rate, error_rate, tracking_error
+from wmr_mujoco.kinematic import D_HAT_LAW_CODES, d_hat_rate, error_rate, tracking_error
 from wmr_mujoco.params import DYNAMIC_MODELS, RobotParams
 from wmr_mujoco.reference import make_reference
 from wmr_mujoco.sim import (
@@ -131,7 +131,7 @@ def test_corrected_d_hat_law_makes_eq11_hold():
             u = u_r * c3 + k1 * (e[0] + d_hat * (1 - c3))
             w = w_r + u_r * (e[1] - d_hat * s3) + k2 * s3
             de = np.array(error_rate(tuple(e), u, w, u_r, w_r, d))  # true d in the plant
-            dd = d_hat_rate(law, e[2], u, u_r)
+            dd = d_hat_rate(D_HAT_LAW_CODES[law], e[2], u, u_r)
             h = 1e-6
             numeric = (w1(e + h * de, d_hat + h * dd) - w1(e - h * de, d_hat - h * dd)) / (2 * h)
             eq11 = -k1 * (e[0] + d_hat * (1 - c3)) ** 2 - k2 * s3**2

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wmr_mujoco._jit import jitable
 from wmr_mujoco.params import DynamicModel, RobotParams
 
 Array = NDArray[np.float64]
@@ -200,6 +201,55 @@ def simulate(
     return Trajectory(np.arange(n_steps + 1, dtype=np.float64) * dt, states, taus, dists)
 
 
+Coefficients = tuple[float, float, float, float, float]
+"""``(m11, m22, c, b, r)`` of one robot's model (:meth:`ScalarModel.coefficients`)."""
+
+
+@jitable
+def model_acceleration(
+    coef: Coefficients, u: float, w: float, tau_r: float, tau_l: float
+) -> tuple[float, float]:
+    """Eq. 2 solved for ``v' = M^{-1} (B tau - C(v) v)``, total wheel torques ``tau`` (N m)."""
+    m11, m22, c, b, r = coef
+    return ((tau_r + tau_l) / r + c * w * w) / m11, (b * (tau_r - tau_l) / r - c * u * w) / m22
+
+
+@jitable
+def model_torque(
+    coef: Coefficients, u: float, w: float, du: float, dw: float
+) -> tuple[float, float]:
+    """Eq. 2 solved for ``tau = B^{-1} (M v' + C(v) v)``: the torques giving acceleration ``v'``."""
+    m11, m22, c, b, r = coef
+    f = m11 * du - c * w * w
+    n = m22 * dw + c * u * w
+    h = 0.5 * r
+    return h * (f + n / b), h * (f - n / b)
+
+
+@jitable
+def model_torque_of_acceleration(coef: Coefficients, du: float, dw: float) -> tuple[float, float]:
+    """``E1^{-1} a = B^{-1} M a`` (eq. 3 inverted, no Coriolis term), N m."""
+    m11, m22, _, b, r = coef
+    h = 0.5 * r
+    f, n = m11 * du, m22 * dw
+    return h * (f + n / b), h * (f - n / b)
+
+
+@jitable
+def model_e1(coef: Coefficients, tau_r: float, tau_l: float) -> tuple[float, float]:
+    """``E1 tau = M^{-1} B tau`` of eq. 3 (m/s^2, rad/s^2)."""
+    m11, m22, _, b, r = coef
+    return (tau_r + tau_l) / (r * m11), b * (tau_r - tau_l) / (r * m22)
+
+
+@jitable
+def model_e1_transpose(coef: Coefficients, s1: float, s2: float) -> tuple[float, float]:
+    """``E1^T s = B^T M^{-1} s`` (used by eq. 23)."""
+    m11, m22, _, b, r = coef
+    a, bb = s1 / m11, b * s2 / m22
+    return (a + bb) / r, (a - bb) / r
+
+
 class ScalarModel:
     """Eq. 2 for one robot on plain floats: the per-step path of controllers and plants.
 
@@ -246,24 +296,21 @@ class ScalarModel:
             setattr(out, name, np.array([getattr(m, name) for m in each], dtype=np.float64))
         return out
 
+    def coefficients(self) -> Coefficients:
+        """``(m11, m22, c, b, r)``: what the pure model functions above take."""
+        return (self.m11, self.m22, self.c, self.b, self.r)
+
     def acceleration(self, u: float, w: float, tau_r: float, tau_l: float) -> tuple[float, float]:
         """``v' = M^{-1} (B tau - C(v) v)`` for total wheel torques ``tau`` (N m)."""
-        f = (tau_r + tau_l) / self.r + self.c * w * w
-        n = self.b * (tau_r - tau_l) / self.r - self.c * u * w
-        return f / self.m11, n / self.m22
+        return model_acceleration(self.coefficients(), u, w, tau_r, tau_l)
 
     def torque(self, u: float, w: float, du: float, dw: float) -> tuple[float, float]:
         """``tau = B^{-1} (M v' + C(v) v)``: the wheel torques giving acceleration ``v'``."""
-        f = self.m11 * du - self.c * w * w
-        n = self.m22 * dw + self.c * u * w
-        h = 0.5 * self.r
-        return h * (f + n / self.b), h * (f - n / self.b)
+        return model_torque(self.coefficients(), u, w, du, dw)
 
     def torque_of_acceleration(self, du: float, dw: float) -> tuple[float, float]:
         """``E1^{-1} a = B^{-1} M a`` (eq. 3 inverted, no Coriolis term), N m."""
-        h = 0.5 * self.r
-        f, n = self.m11 * du, self.m22 * dw
-        return h * (f + n / self.b), h * (f - n / self.b)
+        return model_torque_of_acceleration(self.coefficients(), du, dw)
 
     def derivative(
         self, phi: float, u: float, w: float, tau_r: float, tau_l: float
@@ -276,9 +323,8 @@ class ScalarModel:
 
     def e1(self, tau_r: float, tau_l: float) -> tuple[float, float]:
         """``E1 tau = M^{-1} B tau`` of eq. 3 (m/s^2, rad/s^2)."""
-        return (tau_r + tau_l) / (self.r * self.m11), self.b * (tau_r - tau_l) / (self.r * self.m22)
+        return model_e1(self.coefficients(), tau_r, tau_l)
 
     def e1_transpose(self, s1: float, s2: float) -> tuple[float, float]:
         """``E1^T s = B^T M^{-1} s`` (used by eq. 23)."""
-        a, b = s1 / self.m11, self.b * s2 / self.m22
-        return (a + b) / self.r, (a - b) / self.r
+        return model_e1_transpose(self.coefficients(), s1, s2)

@@ -23,9 +23,11 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wmr_mujoco._jit import jitable
 from wmr_mujoco.kinematic import wrap_angle
 
 Array = NDArray[np.float64]
+atan2, cos, sin = math.atan2, math.cos, math.sin
 
 # mjtWarning names indexed by value (data.warning[i] counts warning i).
 _WARNING_NAMES = [
@@ -33,6 +35,35 @@ _WARNING_NAMES = [
     for name, _ in sorted(mujoco.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
     if name != "mjNWARNING"
 ]
+
+
+@jitable
+def measure(
+    qpos: list[float], qvel: list[float], d: float, phi_last: float
+) -> tuple[float, float, float, float, float, float]:
+    """The measured state from the free joint's ``qpos`` (7) and ``qvel`` (6) entries.
+
+    Returns ``(x, y, phi, u, w, slip)`` (see :meth:`Robot.read`); ``phi`` is the yaw
+    unwrapped against ``phi_last``. ``qpos``/``qvel`` may be lists or array slices.
+    """
+    px, py, qw, qx, qy, qz = qpos[0], qpos[1], qpos[3], qpos[4], qpos[5], qpos[6]
+    vx, vy, wx, wy, wz = qvel[0], qvel[1], qvel[3], qvel[4], qvel[5]
+    # Heading axis = first column of the chassis rotation matrix.
+    hx = 1.0 - 2.0 * (qy * qy + qz * qz)
+    hy = 2.0 * (qx * qy + qw * qz)
+    yaw = atan2(hy, hx)
+    # Unwrap against the last reading, so that callers stepping MuJoCo themselves
+    # (e.g. MuJoCo's control callback) see a continuous heading too.
+    phi = phi_last + wrap_angle(yaw - phi_last)
+    c, s = cos(yaw), sin(yaw)
+    # World angular velocity z = third row of R times the body-frame angular velocity.
+    w = (
+        2.0 * (qx * qz - qw * qy) * wx
+        + 2.0 * (qy * qz + qw * qx) * wy
+        + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
+    )
+    # hx, hy is not exactly unit when the chassis pitches; Pc sits d along the body x axis.
+    return px + d * hx, py + d * hy, phi, vx * c + vy * s, w, -vx * s + vy * c
 
 
 class Robot:
@@ -146,25 +177,14 @@ class Robot:
         runs every control step, and numpy's per-call overhead would dominate it.
         """
         i, j = self._qpos_root, self._qvel_root
-        px, py, _, qw, qx, qy, qz = self.data.qpos[i : i + 7].tolist()
-        vx, vy, _, wx, wy, wz = self.data.qvel[j : j + 6].tolist()
-        # Heading axis = first column of the chassis rotation matrix.
-        hx = 1.0 - 2.0 * (qy * qy + qz * qz)
-        hy = 2.0 * (qx * qy + qw * qz)
-        yaw = math.atan2(hy, hx)
-        # Unwrap against the last reading, so that callers stepping MuJoCo themselves
-        # (e.g. MuJoCo's control callback) see a continuous heading too.
-        phi = self._phi + wrap_angle(yaw - self._phi)
-        self._phi = phi
-        c, s = math.cos(yaw), math.sin(yaw)
-        # World angular velocity z = third row of R times the body-frame angular velocity.
-        w = (
-            2.0 * (qx * qz - qw * qy) * wx
-            + 2.0 * (qy * qz + qw * qx) * wy
-            + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
+        out = measure(
+            self.data.qpos[i : i + 7].tolist(),
+            self.data.qvel[j : j + 6].tolist(),
+            self.d,
+            self._phi,
         )
-        # hx, hy is not exactly unit when the chassis pitches; Pc sits d along the body x axis.
-        return px + self.d * hx, py + self.d * hy, phi, vx * c + vy * s, w, -vx * s + vy * c
+        self._phi = out[2]
+        return out
 
     def pose(self) -> Array:
         """``(x, y, phi)``, shape ``(3,)``: world x, y of Pc (m) and the unwrapped yaw (rad)."""

@@ -36,23 +36,34 @@ model (eq. 3) and turned into torques by ``tau = B^{-1} (M a_cmd + C(v) v)``:
 - ``"filtered"``: ``e_v'`` and ``e_v''`` from cascaded first-order "dirty derivative" filters
   of bandwidth ``filter_bandwidth`` (rad/s); stable near 100 rad/s, diverges at 200-300.
 
-All arithmetic is on floats (see :class:`wmr_mujoco.dynamics.ScalarModel`), or, with
-``ops=ARRAY_OPS``, unchanged on numpy arrays of shape ``(B,)`` holding one entry per robot
-of a batch advanced in lockstep (:mod:`wmr_mujoco.lockstep`; :mod:`wmr_mujoco.kinematic`
-explains the :class:`~wmr_mujoco.kinematic.Ops` namespaces).
+The laws are the pure functions :func:`sliding_mode_step` and :func:`computed_torque_step`
+on floats; the classes hold their configuration and state. The same source runs on numpy
+arrays of shape ``(B,)`` (``ops=ARRAY_OPS``, the lockstep batch engine) and compiled in the
+step loop of :mod:`wmr_mujoco.fastloop` (:mod:`wmr_mujoco._jit` explains how).
 """
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
-from wmr_mujoco.dynamics import ScalarModel
+from wmr_mujoco._jit import clip, jitable, sat, sgn
+from wmr_mujoco.dynamics import (
+    ScalarModel,
+    model_acceleration,
+    model_e1,
+    model_e1_transpose,
+    model_torque,
+    model_torque_of_acceleration,
+)
 from wmr_mujoco.kinematic import SCALAR_OPS, Ops
 
 Realisation = Literal["implicit", "drop", "naive", "filtered"]
 REALISATIONS: tuple[Realisation, ...] = get_args(Realisation)
 Feedback = Literal["linear", "sign", "boundary"]
 FEEDBACKS: tuple[Feedback, ...] = get_args(Feedback)
+# Codes the pure laws take for these names (their index).
+_REALISATION_CODE = {name: i for i, name in enumerate(REALISATIONS)}
+_FEEDBACK_CODE = {name: i for i, name in enumerate(FEEDBACKS)}
 
 Pair = tuple[float, float]
 
@@ -83,6 +94,149 @@ def _pair(x: float | tuple[float, ...] | list[float], name: str, ops: Ops = SCAL
     if len(x) != 2:
         raise ValueError(f"{name} must be a number or a pair, got {x!r}")
     return ops.value(x[0]), ops.value(x[1])
+
+
+@jitable
+def _switch(feedback: int, k_s: float, boundary_layer: float, s: float) -> float:
+    """The switching term: ``k_s sgn(s)`` (eq. 18) or ``k_s sat(s / phi)`` (boundary layer)."""
+    if feedback == 1:
+        return k_s * sgn(s)
+    return k_s * sat(s / boundary_layer)
+
+
+@jitable
+def _channel(
+    realisation: int,
+    feedback: int,
+    first: float,
+    dt: float,
+    lam: float,
+    K: float,
+    k_s: float,
+    boundary_layer: float,
+    wf: float,
+    g: float,
+    ev: float,
+    ev_dot_prev: float,
+    rho: float,
+    comp: float,
+    integral: float,
+    memory: tuple[float, float, float, float],
+) -> tuple[float, float, float, tuple[float, float, float, float]]:
+    """Eqs. 12, 15, 18/21 and 22 on one velocity channel: ``(a_cmd, feedback, s, memory)``.
+
+    ``memory`` is the ``naive``/``filtered`` state ``(e_v, e_v', filter 1, filter 2)``.
+    """
+    ev_prev, ev_dot_last, filt1, filt2 = memory
+    if realisation <= 1:  # implicit, drop
+        c = 1.0 / (2.0 * lam * dt) if realisation == 0 else 0.0
+        rhs = g + c * (g - ev_dot_prev) + 0.5 * lam * ev + comp + rho
+        s0 = g + 2.0 * lam * ev + lam * lam * integral
+        if feedback == 0:
+            a = (rhs + K * s0) / (1.0 + c + K)
+            s = s0 - a
+            fb = K * s
+        else:
+            s = s0 - rhs / (1.0 + c)
+            fb = _switch(feedback, k_s, boundary_layer, s)
+            a = (rhs + fb) / (1.0 + c)
+        a_eq = g + c * (g - a - ev_dot_prev) + 0.5 * lam * ev
+    else:
+        if realisation == 2:  # naive
+            ev_dot = 0.0 if first else (ev - ev_prev) / dt
+            ev_ddot = 0.0 if first else (ev_dot - ev_dot_last) / dt
+            ev_prev, ev_dot_last = ev, ev_dot
+        else:  # filtered: two cascaded dirty derivatives
+            if first:
+                filt1 = ev
+            ev_dot = wf * (ev - filt1)
+            ev_ddot = wf * (ev_dot - filt2)
+            filt1 = filt1 + dt * ev_dot
+            filt2 = filt2 + dt * ev_ddot
+        s = ev_dot + 2.0 * lam * ev + lam * lam * integral
+        fb = K * s if feedback == 0 else _switch(feedback, k_s, boundary_layer, s)
+        a_eq = g + ev_ddot / (2.0 * lam) + 0.5 * lam * ev
+    return a_eq + fb + comp, fb, s, (ev_prev, ev_dot_last, filt1, filt2)
+
+
+SlidingModeConfig = tuple[Any, ...]
+"""``(coef, lam, K, K_d, k_s, boundary_layer, wf, tau_max, feedback, realisation, estimate,
+saturate)`` (:meth:`SlidingModeTorqueController.config`)."""
+SlidingModeState = tuple[Any, ...]
+"""``(first, v_prev, v*'_prev, a_cmd_prev, memory_u, memory_w, int e_v, tau_d_hat)``."""
+
+
+@jitable
+def sliding_mode_step(
+    cfg: SlidingModeConfig,
+    state: SlidingModeState,
+    dt: float,
+    v: Pair,
+    v_star: Pair,
+    v_star_dot: Pair,
+) -> tuple[tuple[Pair, Pair, Pair, Pair, Pair, Pair], SlidingModeState]:
+    """One control period of eqs. 12-23 (module docstring): ``(outputs, next state)``.
+
+    ``outputs`` are the fields of :class:`TorqueOutput` in order.
+    """
+    coef, lam, K, K_d, k_s, bl, wf, tau_max, feedback, realisation, estimate, saturate = cfg
+    first, v_prev, g_prev, a_cmd_prev, mem_u, mem_w, integral, tau_d_hat = state
+    u, w = v
+    ev = (v_star[0] - u, v_star[1] - w)
+    g = v_star_dot
+    comp = model_e1(coef, -tau_d_hat[0], -tau_d_hat[1]) if estimate else (0.0, 0.0)
+    if first:
+        # The robot is taken to have been at rest (or at constant velocity) before t = 0.
+        rho = (0.0, 0.0)
+        ev_dot_prev = (g[0], g[1])
+    else:
+        a_meas = ((u - v_prev[0]) / dt, (w - v_prev[1]) / dt)
+        rho = (a_meas[0] - a_cmd_prev[0], a_meas[1] - a_cmd_prev[1])
+        ev_dot_prev = (g_prev[0] - a_meas[0], g_prev[1] - a_meas[1])
+    a_u, fb_u, s_u, mem_u = _channel(
+        realisation, feedback, first, dt, lam[0], K[0], k_s[0], bl[0], wf,
+        g[0], ev[0], ev_dot_prev[0], rho[0], comp[0], integral[0], mem_u,
+    )  # fmt: skip
+    a_w, fb_w, s_w, mem_w = _channel(
+        realisation, feedback, first, dt, lam[1], K[1], k_s[1], bl[1], wf,
+        g[1], ev[1], ev_dot_prev[1], rho[1], comp[1], integral[1], mem_w,
+    )  # fmt: skip
+    tau = model_torque(coef, u, w, a_u, a_w)
+    tau_fb = model_torque_of_acceleration(coef, fb_u, fb_w)
+    tau_comp = (-tau_d_hat[0], -tau_d_hat[1]) if estimate else (0.0, 0.0)
+    tau_eq = (tau[0] - tau_fb[0] - tau_comp[0], tau[1] - tau_fb[1] - tau_comp[1])
+    if saturate:
+        tau = (clip(tau[0], -tau_max, tau_max), clip(tau[1], -tau_max, tau_max))
+    out = (tau, tau_eq, tau_fb, tau_comp, (s_u, s_w), tau_d_hat)
+    # Memories for the next period.
+    a_next = model_acceleration(coef, u, w, tau[0], tau[1])
+    if estimate:
+        # Eq. 23, explicit Euler.
+        e1ts = model_e1_transpose(coef, s_u, s_w)
+        tau_d_hat = (tau_d_hat[0] - dt * e1ts[0] / K_d[0], tau_d_hat[1] - dt * e1ts[1] / K_d[1])
+    integral = (integral[0] + dt * ev[0], integral[1] + dt * ev[1])
+    return out, (0.0, (u, w), (g[0], g[1]), a_next, mem_u, mem_w, integral, tau_d_hat)
+
+
+@jitable
+def computed_torque_step(
+    cfg: tuple[Any, ...], integral: Pair, dt: float, v: Pair, v_star: Pair, v_star_dot: Pair
+) -> tuple[tuple[Pair, Pair, Pair, Pair, Pair, Pair], Pair]:
+    """The computed-torque baseline for one period: ``(outputs, next int e_v)``.
+
+    ``cfg = (coef, kp, ki, tau_max, saturate)``; outputs as :class:`TorqueOutput`.
+    """
+    coef, kp, ki, tau_max, saturate = cfg
+    ev = (v_star[0] - v[0], v_star[1] - v[1])
+    fb = (kp[0] * ev[0] + ki[0] * integral[0], kp[1] * ev[1] + ki[1] * integral[1])
+    tau = model_torque(coef, v[0], v[1], v_star_dot[0] + fb[0], v_star_dot[1] + fb[1])
+    tau_fb = model_torque_of_acceleration(coef, fb[0], fb[1])
+    tau_eq = (tau[0] - tau_fb[0], tau[1] - tau_fb[1])
+    if saturate:
+        tau = (clip(tau[0], -tau_max, tau_max), clip(tau[1], -tau_max, tau_max))
+    zero = (0.0, 0.0)
+    out = (tau, tau_eq, tau_fb, zero, ev, zero)
+    return out, (integral[0] + dt * ev[0], integral[1] + dt * ev[1])
 
 
 class SlidingModeTorqueController:
@@ -144,20 +298,44 @@ class SlidingModeTorqueController:
         self.filter_bandwidth = ops.value(filter_bandwidth)
         self.tau_max = None if tau_max is None else ops.value(tau_max)
         self.tau_d_hat0 = _pair(tau_d_hat0, "tau_d_hat0", ops)
+        self._step = ops.law(sliding_mode_step)
         self.reset()
+
+    def config(self) -> SlidingModeConfig:
+        """The configuration tuple :func:`sliding_mode_step` takes."""
+        return (
+            self.nominal.coefficients(),
+            self.lam,
+            self.K,
+            self.K_d,
+            self.k_s,
+            self.boundary_layer,
+            self.filter_bandwidth,
+            0.0 if self.tau_max is None else self.tau_max,
+            _FEEDBACK_CODE[self.feedback],
+            _REALISATION_CODE[self.realisation],
+            bool(self.estimate_disturbance),
+            self.tau_max is not None,
+        )
 
     def reset(self) -> None:
         """Zero the adaptive state: ``int e_v``, ``tau_d_hat`` (to ``tau_d_hat0``), memories."""
-        self.tau_d_hat: list[float] = list(self.tau_d_hat0)
-        self.integral: list[float] = [0.0, 0.0]  # int e_v, eq. 12
-        self._first = True
-        self._v_prev = (0.0, 0.0)
-        self._g_prev = (0.0, 0.0)  # v*' of the previous step
-        self._a_cmd_prev = (0.0, 0.0)
-        self._ev_prev = [0.0, 0.0]
-        self._ev_dot_prev = [0.0, 0.0]
-        self._filt1 = [0.0, 0.0]
-        self._filt2 = [0.0, 0.0]
+        z = self.ops.value(0.0)
+        zero = (z, z)
+        self.state: SlidingModeState = (
+            1.0, zero, zero, zero, (z, z, z, z), (z, z, z, z), zero, self.tau_d_hat0
+        )  # fmt: skip
+        self._cfg = self.config()
+
+    @property
+    def tau_d_hat(self) -> Pair:
+        """The disturbance estimate of eq. 23 (N m)."""
+        return self.state[7]
+
+    @property
+    def integral(self) -> Pair:
+        """``int e_v`` of eq. 12."""
+        return self.state[6]
 
     def adaptive_state(self) -> dict[str, list[float]]:
         """The explicit, inspectable adaptive state."""
@@ -165,98 +343,8 @@ class SlidingModeTorqueController:
 
     def step(self, dt: float, v: Pair, v_star: Pair, v_star_dot: Pair) -> TorqueOutput:
         """Torques for one control period of ``dt`` seconds given ``v``, ``v*`` and ``v*'``."""
-        nom = self.nominal
-        u, w = v
-        ev = (v_star[0] - u, v_star[1] - w)
-        g = v_star_dot
-        comp = (
-            nom.e1(-self.tau_d_hat[0], -self.tau_d_hat[1])
-            if self.estimate_disturbance
-            else (
-                0.0,
-                0.0,
-            )
-        )
-        if self._first:
-            # The robot is taken to have been at rest (or at constant velocity) before t = 0.
-            a_meas = (0.0, 0.0)
-            rho = (0.0, 0.0)
-            ev_dot_prev = (g[0], g[1])
-        else:
-            a_meas = ((u - self._v_prev[0]) / dt, (w - self._v_prev[1]) / dt)
-            rho = (a_meas[0] - self._a_cmd_prev[0], a_meas[1] - self._a_cmd_prev[1])
-            ev_dot_prev = (self._g_prev[0] - a_meas[0], self._g_prev[1] - a_meas[1])
-
-        a_cmd = [0.0, 0.0]
-        fb = [0.0, 0.0]
-        s = [0.0, 0.0]
-        for j in range(2):
-            lam = self.lam[j]
-            integral = self.integral[j]
-            if self.realisation in ("implicit", "drop"):
-                c = 1.0 / (2.0 * lam * dt) if self.realisation == "implicit" else 0.0
-                rhs = g[j] + c * (g[j] - ev_dot_prev[j]) + 0.5 * lam * ev[j] + comp[j] + rho[j]
-                s0 = g[j] + 2.0 * lam * ev[j] + lam * lam * integral
-                if self.feedback == "linear":
-                    k = self.K[j]
-                    a = (rhs + k * s0) / (1.0 + c + k)
-                    s[j] = s0 - a
-                    fb[j] = k * s[j]
-                else:
-                    s[j] = s0 - rhs / (1.0 + c)
-                    fb[j] = self._switch(j, s[j])
-                    a = (rhs + fb[j]) / (1.0 + c)
-                a_eq = g[j] + c * (g[j] - a - ev_dot_prev[j]) + 0.5 * lam * ev[j]
-            else:
-                if self.realisation == "naive":
-                    ev_dot = 0.0 if self._first else (ev[j] - self._ev_prev[j]) / dt
-                    ev_ddot = 0.0 if self._first else (ev_dot - self._ev_dot_prev[j]) / dt
-                    self._ev_prev[j] = ev[j]
-                    self._ev_dot_prev[j] = ev_dot
-                else:  # filtered: two cascaded dirty derivatives
-                    wf = self.filter_bandwidth
-                    if self._first:
-                        self._filt1[j] = ev[j]
-                    ev_dot = wf * (ev[j] - self._filt1[j])
-                    ev_ddot = wf * (ev_dot - self._filt2[j])
-                    self._filt1[j] = self._filt1[j] + dt * ev_dot
-                    self._filt2[j] = self._filt2[j] + dt * ev_ddot
-                s[j] = ev_dot + 2.0 * lam * ev[j] + lam * lam * integral
-                fb[j] = self.K[j] * s[j] if self.feedback == "linear" else self._switch(j, s[j])
-                a_eq = g[j] + ev_ddot / (2.0 * lam) + 0.5 * lam * ev[j]
-            a_cmd[j] = a_eq + fb[j] + comp[j]
-
-        tau = nom.torque(u, w, a_cmd[0], a_cmd[1])
-        tau_fb = nom.torque_of_acceleration(fb[0], fb[1])
-        tau_comp = (
-            (-self.tau_d_hat[0], -self.tau_d_hat[1]) if self.estimate_disturbance else (0.0, 0.0)
-        )
-        tau_eq = (tau[0] - tau_fb[0] - tau_comp[0], tau[1] - tau_fb[1] - tau_comp[1])
-        if self.tau_max is not None:
-            tm, clip = self.tau_max, self.ops.clip
-            tau = (clip(tau[0], -tm, tm), clip(tau[1], -tm, tm))
-        out = TorqueOutput(
-            tau, tau_eq, tau_fb, tau_comp, (s[0], s[1]), (self.tau_d_hat[0], self.tau_d_hat[1])
-        )
-
-        # Memories for the next period.
-        self._a_cmd_prev = nom.acceleration(u, w, tau[0], tau[1])
-        self._v_prev = (u, w)
-        self._g_prev = (g[0], g[1])
-        self._first = False
-        if self.estimate_disturbance:
-            # Eq. 23, explicit Euler. (Not ``-=``: arrays would be updated in place.)
-            e1ts = nom.e1_transpose(s[0], s[1])
-            self.tau_d_hat[0] = self.tau_d_hat[0] - dt * e1ts[0] / self.K_d[0]
-            self.tau_d_hat[1] = self.tau_d_hat[1] - dt * e1ts[1] / self.K_d[1]
-        self.integral[0] = self.integral[0] + dt * ev[0]
-        self.integral[1] = self.integral[1] + dt * ev[1]
-        return out
-
-    def _switch(self, j: int, s: float) -> float:
-        if self.feedback == "sign":
-            return self.k_s[j] * self.ops.sign(s)  # eq. 18
-        return self.k_s[j] * self.ops.sat(s / self.boundary_layer[j])
+        out, self.state = self._step(self._cfg, self.state, dt, v, v_star, v_star_dot)
+        return TorqueOutput(*out)
 
 
 class ComputedTorqueController:
@@ -281,27 +369,23 @@ class ComputedTorqueController:
         self.kp = _pair(kp, "kp", ops)
         self.ki = _pair(ki, "ki", ops)
         self.tau_max = None if tau_max is None else ops.value(tau_max)
+        self._step = ops.law(computed_torque_step)
         self.reset()
 
     def reset(self) -> None:
-        self.integral = [0.0, 0.0]
+        z = self.ops.value(0.0)
+        self.integral: Pair = (z, z)
+        self._cfg = (
+            self.nominal.coefficients(),
+            self.kp,
+            self.ki,
+            0.0 if self.tau_max is None else self.tau_max,
+            self.tau_max is not None,
+        )
 
     def adaptive_state(self) -> dict[str, list[float]]:
         return {"integral_e_v": list(self.integral)}
 
     def step(self, dt: float, v: Pair, v_star: Pair, v_star_dot: Pair) -> TorqueOutput:
-        ev = (v_star[0] - v[0], v_star[1] - v[1])
-        fb = (
-            self.kp[0] * ev[0] + self.ki[0] * self.integral[0],
-            self.kp[1] * ev[1] + self.ki[1] * self.integral[1],
-        )
-        a_cmd = (v_star_dot[0] + fb[0], v_star_dot[1] + fb[1])
-        tau = self.nominal.torque(v[0], v[1], *a_cmd)
-        tau_fb = self.nominal.torque_of_acceleration(*fb)
-        tau_eq = (tau[0] - tau_fb[0], tau[1] - tau_fb[1])
-        if self.tau_max is not None:
-            tm, clip = self.tau_max, self.ops.clip
-            tau = (clip(tau[0], -tm, tm), clip(tau[1], -tm, tm))
-        self.integral[0] = self.integral[0] + dt * ev[0]
-        self.integral[1] = self.integral[1] + dt * ev[1]
-        return TorqueOutput(tau, tau_eq, tau_fb, (0.0, 0.0), ev, (0.0, 0.0))
+        out, self.integral = self._step(self._cfg, self.integral, dt, v, v_star, v_star_dot)
+        return TorqueOutput(*out)

@@ -100,6 +100,12 @@ def test_block_path_writes_what_record_writes(tmp_path: Path):
     with McapRecorder(tmp_path / "steps.mcap", model_xml=parts.model_xml) as rec:
         for row in rows:
             rec.record(StepSignals(*split_row(row)))
+    # The writer process, fed formatted blocks (the compiled loop's path) and single rows.
+    with BackgroundMcapRecorder(tmp_path / "bg.mcap", model_xml=parts.model_xml) as bg:
+        bg.record_rows(rows[:250])
+        for row in rows[250:260]:
+            bg.record_row(row)
+        bg.record_rows(rows[260:])
 
     def messages(path: Path) -> list[tuple[str, int, bytes]]:
         with path.open("rb") as f:
@@ -108,3 +114,25 @@ def test_block_path_writes_what_record_writes(tmp_path: Path):
     a, b = messages(tmp_path / "rows.mcap"), messages(tmp_path / "steps.mcap")
     assert len(a) == len(b) > 6 * len(rows)
     assert a == b
+    assert messages(tmp_path / "bg.mcap") == b
+
+
+def test_block_formatter_writes_the_templates_text():
+    """The compiled block formatter gives exactly ``template % numbers`` (orjson's numbers)."""
+    import orjson
+
+    from wmr_mujoco._jsonblock import BlockFormatter
+
+    rng = np.random.default_rng(3)
+    values = rng.standard_normal((57, 5)) * 10.0 ** rng.integers(-300, 300, (57, 5))
+    values[0] = [0.0, -0.0, 1.0, -3.0, 2.5e-308]
+    values[1] = [np.finfo(float).max, -np.finfo(float).tiny, 1e16, 123456789.0, 0.1]
+    templates = ['{"a":%s,"b":{"c":%s}}', "[%s]", '{"t":%s,"x":%s,"y":%s,"t2":%s}']
+    columns = [[0, 1], [4], [0, 2, 3, 0]]
+    got = BlockFormatter(templates, columns).format(values)
+    for tmpl, cols, msgs in zip(templates, columns, got, strict=True):
+        assert len(msgs) == len(values)
+        for row, msg in zip(values, msgs, strict=True):
+            nums = tuple(orjson.dumps(float(row[c])).decode() for c in cols)
+            assert msg == (tmpl % nums).encode()
+    assert BlockFormatter(templates, columns).format(values[:0]) == [[], [], []]

@@ -20,7 +20,9 @@ Importing this module does not import numba; only :func:`register_all` does.
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
+import os
 import types
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -109,3 +111,37 @@ def register_all() -> None:
 
     for fn in _JITABLE:
         register_jitable(fn)
+
+
+# Modules whose source a compiled function may inline (numba's own cache only watches the
+# file of the function it compiles).
+_COMPILED_SOURCES = (
+    "_jit.py",
+    "kinematic.py",
+    "torque.py",
+    "dynamics.py",
+    "robot.py",
+    "fastloop.py",
+    "_jsonblock.py",
+)
+
+
+def numba_cache_dir() -> str:
+    """numba's cache directory, named after the compiled sources and the library versions.
+
+    numba invalidates a cached function when its own file changes, not when a function it
+    inlines from another module does; the name hashes every module that may be inlined.
+    ``WMR_NUMBA_CACHE`` overrides the root (default ``~/.cache/wmr-mujoco``).
+    """
+    import mujoco
+    import numba
+
+    h = hashlib.sha256(f"{numba.__version__} {mujoco.__version__} {np.__version__}".encode())
+    here = os.path.dirname(os.path.abspath(__file__))
+    for name in _COMPILED_SOURCES:
+        with open(os.path.join(here, name), "rb") as f:
+            h.update(f.read())
+    root = os.environ.get("WMR_NUMBA_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "wmr-mujoco"
+    )
+    return os.path.join(root, "numba-" + h.hexdigest()[:16])

@@ -36,6 +36,7 @@ The MCAP file also holds metadata records (what the caller passes, plus ``versio
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import operator
@@ -252,6 +253,26 @@ def _template(topic: str) -> tuple[str, Callable[[Sequence[str]], tuple[str, ...
     tmpl = obj(_nest([p for p, _, _ in rows]))
     getter = operator.itemgetter(*(_FLAT_INDEX[src] for _, src, _ in rows))
     return tmpl, getter
+
+
+def _extended(rows: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rows with the two columns the channels add, ``e_v = v* - v`` (``_FLAT`` order)."""
+    ext = np.empty((len(rows), SIGNAL_WIDTH + 2))
+    ext[:, :SIGNAL_WIDTH] = rows
+    ext[:, SIGNAL_WIDTH] = rows[:, _I_VSTAR] - rows[:, _I_V]
+    ext[:, SIGNAL_WIDTH + 1] = rows[:, _I_VSTAR + 1] - rows[:, _I_V + 1]
+    return ext
+
+
+@functools.cache
+def _block_formatter() -> Any:
+    """The JSON channels' templates, filled a block at a time by a compiled loop."""
+    from wmr_mujoco._jsonblock import BlockFormatter
+
+    return BlockFormatter(
+        [_template(t)[0] for t in CUSTOM_TOPICS],
+        [[_FLAT_INDEX[src] for _, src, _ in _CHANNEL_TABLE[t][2]] for t in CUSTOM_TOPICS],
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -581,6 +602,26 @@ def _ns(t: float) -> int:
     return round(t * _NS)
 
 
+def _widen_pipe(stream: Any) -> None:
+    """Grow a pipe's kernel buffer to the system's maximum (Linux), else leave it.
+
+    With the default 64 KiB a block of rows and messages does not fit, and the writer
+    process and this one take turns instead of working side by side.
+    """
+    fcntl_mod: Any
+    try:
+        import fcntl as fcntl_mod
+    except ImportError:  # not POSIX
+        return
+    setpipe = getattr(fcntl_mod, "F_SETPIPE_SZ", 1031)  # Linux's value
+    try:
+        with open("/proc/sys/fs/pipe-max-size") as f:
+            size = int(f.read())
+        fcntl_mod.fcntl(stream.fileno(), setpipe, min(size, 1 << 20))
+    except (OSError, ValueError):
+        pass
+
+
 @contextmanager
 def _sigint_deferred() -> Iterator[None]:
     """Hold Ctrl-C (and SIGTERM, SIGHUP) arriving inside the block; deliver it after.
@@ -636,6 +677,7 @@ class _Publisher:
             channel = foxglove.Channel(topic, schema=_json_schema(topic), context=self._context)
             tmpl, getter = _template(topic)
             self._json_channels.append((channel.base.log, tmpl, getter, topic))
+
         self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
         self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
         self._tf_period = max(1, round(_NS / display_rate_hz))
@@ -645,6 +687,8 @@ class _Publisher:
         self._travelled = _Path(max_path_points)
         self._reference = _Path(max_path_points)
         self._reference_fixed = reference_path is not None
+        self._reference_line: Any = None
+        self._static_tf: Any = None
         self._build_static(reference_path)
         self._live = live
         self._server: Any = None
@@ -769,11 +813,12 @@ class _Publisher:
             self._publish_scene(t_ns)
         self._after_record(t)
 
-    def record_rows(self, rows: NDArray[np.float64]) -> None:
+    def record_rows(self, rows: NDArray[np.float64], joined: bytes | None = None) -> None:
         """Log a block of control steps given as flat rows, shape ``(n, SIGNAL_WIDTH)``.
 
-        The same messages as :meth:`record` row by row, formatted a block at a time (one
-        orjson call for the whole block): the writer process's path.
+        The same messages as :meth:`record` row by row, formatted a block at a time
+        (:mod:`wmr_mujoco._jsonblock`): the writer process's path. ``joined``, if given, is
+        that formatter's text of these rows, made elsewhere (the simulation process).
         """
         if self._closed:
             raise RuntimeError("record_rows() on a closed recorder")
@@ -782,31 +827,37 @@ class _Publisher:
             raise ValueError(f"rows must have shape (n, {SIGNAL_WIDTH}), got {rows.shape}")
         if not len(rows):
             return
-        ext = np.empty((len(rows), SIGNAL_WIDTH + 2))
-        ext[:, :SIGNAL_WIDTH] = rows
-        ext[:, SIGNAL_WIDTH] = rows[:, _I_VSTAR] - rows[:, _I_V]
-        ext[:, SIGNAL_WIDTH + 1] = rows[:, _I_VSTAR + 1] - rows[:, _I_V + 1]
+        ext = _extended(rows)
         finite: list[bool] = np.isfinite(ext).all(axis=1).tolist()  # type: ignore[assignment]
-        lines = orjson.dumps(ext, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].decode().split("],[")
-        channels = self._json_channels
-        for i, (line, ok) in enumerate(zip(lines, finite, strict=True)):
-            t = float(rows[i, 0])
-            t_ns = _ns(t)
-            if ok:
-                strs = line.split(",")
-                for log, tmpl, getter, _ in channels:
-                    log((tmpl % getter(strs)).encode(), t_ns)
+        times = rows[:, 0]
+        if not (np.isfinite(times).all() and (times >= 0.0).all()):
+            bad = times[~(np.isfinite(times) & (times >= 0.0))][0]
+            _ns(float(bad))  # raises, naming the time
+        # round(t * 1e9) per row, vectorised: both round half to even on the same product.
+        stamps: list[int] = np.rint(times * _NS).astype(np.int64).tolist()
+        formatter = _block_formatter()
+        texts = formatter.format(ext) if joined is None else formatter.split(joined, len(rows))
+        messages = [(ch[0], text) for ch, text in zip(self._json_channels, texts, strict=True)]
+        paced = self._live is not None and self._live.speed is not None
+        next_tf, next_scene = self._next_tf, self._next_scene
+        all_finite = all(finite)
+        for i, t_ns in enumerate(stamps):
+            if all_finite or finite[i]:
+                for log, texts in messages:
+                    log(texts[i], t_ns)
             else:
                 self._record_nonfinite(ext[i].tolist(), t_ns)
-            if t_ns >= self._next_tf or t_ns >= self._next_scene:
+            if t_ns >= next_tf or t_ns >= next_scene:
                 sig = StepSignals(*split_row(rows[i]))
-                if t_ns >= self._next_tf:
-                    self._next_tf = (t_ns // self._tf_period + 1) * self._tf_period
+                if t_ns >= next_tf:
+                    self._next_tf = next_tf = (t_ns // self._tf_period + 1) * self._tf_period
                     self._publish_tf(sig, t_ns)
-                if t_ns >= self._next_scene:
-                    self._next_scene = (t_ns // self._scene_period + 1) * self._scene_period
+                if t_ns >= next_scene:
+                    period = self._scene_period
+                    self._next_scene = next_scene = (t_ns // period + 1) * period
                     self._publish_scene(t_ns)
-            self._after_record(t)
+            if paced:
+                self._after_record(float(times[i]))
 
     def _record_nonfinite(self, vals: list[float], t_ns: int) -> None:
         # Slow path (rare: the runner stops at the first non-finite state): write 0.0 and
@@ -846,25 +897,41 @@ class _Publisher:
         x0, y0 = x - (c * px - s * py), y - (s * px + c * py)
         stamp = Timestamp(t_ns // _NS, t_ns % _NS)
 
-        def tf(parent: str, child: str, pos: Sequence[float], q: _Quat) -> FrameTransform:
+        def vec(pos: Sequence[float]) -> Vector3:
+            return Vector3(x=pos[0], y=pos[1], z=pos[2])
+
+        def quat(q: _Quat) -> Quaternion:
+            return Quaternion(x=q[1], y=q[2], z=q[3], w=q[0])
+
+        def tf(parent: str, child: str, translation: Vector3, rotation: Quaternion) -> Any:
             return FrameTransform(
                 timestamp=stamp,
                 parent_frame_id=parent,
                 child_frame_id=child,
-                translation=Vector3(x=pos[0], y=pos[1], z=pos[2]),
-                rotation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0]),
+                translation=translation,
+                rotation=rotation,
             )
 
+        if self._static_tf is None:  # the frames fixed on the robot: their parts once
+            self._static_tf = (
+                (vec(self.geometry.pc_local), quat(_IDENTITY)),
+                [
+                    (vec(f.pos), quat(f.quat) if f.wheel is None else None)
+                    for f in self.geometry.frames
+                ],
+            )
+        pc_tf, frame_parts = self._static_tf
         yaw = (math.cos(0.5 * phi), 0.0, 0.0, math.sin(0.5 * phi))
         yaw_r = (math.cos(0.5 * q_r[2]), 0.0, 0.0, math.sin(0.5 * q_r[2]))
         transforms = [
-            tf("world", "base_link", (x0, y0, h), yaw),
-            tf("base_link", "Pc", self.geometry.pc_local, _IDENTITY),
-            tf("world", "reference", (q_r[0], q_r[1], h + pz), yaw_r),
+            tf("world", "base_link", vec((x0, y0, h)), quat(yaw)),
+            tf("base_link", "Pc", *pc_tf),
+            tf("world", "reference", vec((q_r[0], q_r[1], h + pz)), quat(yaw_r)),
         ]
-        for f in self.geometry.frames:
-            q = f.quat if f.wheel is None else _qmul(f.quat, _qaxis(f.axis, wheel_angle[f.wheel]))
-            transforms.append(tf(f.parent, f.name, f.pos, q))
+        for f, (translation, rotation) in zip(self.geometry.frames, frame_parts, strict=True):
+            if rotation is None:
+                rotation = quat(_qmul(f.quat, _qaxis(f.axis, wheel_angle[f.wheel or 0])))
+            transforms.append(tf(f.parent, f.name, translation, rotation))
         self._tf.log(FrameTransforms(transforms=transforms), log_time=t_ns)
         point = self._point3(x=x, y=y, z=0.002)
         self._travelled.append(point)
@@ -906,13 +973,17 @@ class _Publisher:
             ("reference/path", self._reference.points, self._ref_color),
             ("travelled/path", travelled, self._trav_color),
         ):
-            line = LinePrimitive(
-                pose=self._identity_pose,
-                thickness=0.02,
-                scale_invariant=False,
-                points=points,
-                color=color,
-            )
+            line = self._reference_line if name == "reference/path" else None
+            if line is None:
+                line = LinePrimitive(
+                    pose=self._identity_pose,
+                    thickness=0.02,
+                    scale_invariant=False,
+                    points=points,
+                    color=color,
+                )
+                if name == "reference/path" and self._reference_fixed:
+                    self._reference_line = line  # the drawn path never changes: build it once
             entities.append(
                 SceneEntity(
                     timestamp=stamp, frame_id="world", id=name, lifetime=forever, lines=[line]
@@ -1084,6 +1155,7 @@ class McapRecorder(_Publisher):
                     # Compress on the recording thread: helper threads only contend with
                     # the simulation for the cores (measured slightly faster, same size).
                     compression_threads=0,
+                    compression_level=1,
                 ),
             )
         except BaseException:
@@ -1119,9 +1191,9 @@ class McapRecorder(_Publisher):
         super().record(sig)
         self._maybe_flush()
 
-    def record_rows(self, rows: NDArray[np.float64]) -> None:
+    def record_rows(self, rows: NDArray[np.float64], joined: bytes | None = None) -> None:
         """Log a block of steps as flat rows (see :meth:`_Publisher.record_rows`)."""
-        super().record_rows(rows)
+        super().record_rows(rows, joined)
         self._maybe_flush()
 
     def _maybe_flush(self) -> None:
@@ -1193,6 +1265,7 @@ class BackgroundMcapRecorder:
         )
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._in, self._out = self._proc.stdin, self._proc.stdout
+        _widen_pipe(self._in)
         self._closed = False
         self.messages_written: int | None = None
         try:
@@ -1204,6 +1277,7 @@ class BackgroundMcapRecorder:
             self._end_process()
             raise
         self._block = np.empty((block_rows, SIGNAL_WIDTH))
+        self._frame_rows = 200
         self._n = 0  # rows in the block not sent yet
         self._sent = 0
 
@@ -1231,6 +1305,27 @@ class BackgroundMcapRecorder:
         if self._n == len(self._block):
             self._send_block()
 
+    def record_rows(self, rows: NDArray[np.float64]) -> None:
+        """Record consecutive control steps given as flat rows ``(n, SIGNAL_WIDTH)``."""
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != SIGNAL_WIDTH:
+            raise ValueError(f"rows must have shape (n, {SIGNAL_WIDTH}), got {rows.shape}")
+        self._send_block()  # rows already buffered go first
+        if len(rows):
+            # Formatting the JSON messages here, not in the writer, balances the two
+            # processes: the compiled step loop leaves this one idle most of the time.
+            # Frames of a few hundred rows fit in the pipe (_widen_pipe): the writer works on
+            # one while this process computes the next, neither waits for the copy.
+            step = self._frame_rows
+            for a in range(0, len(rows), step):
+                part = rows[a : a + step]
+                joined = _block_formatter().format_joined(_extended(part))
+                head = b"M" + len(part).to_bytes(8, "little")
+                with _sigint_deferred():
+                    self._send_frame(head + part.tobytes() + joined)
+                    self._in.flush()
+                    self._sent += len(part)
+
     def record(self, sig: StepSignals) -> None:
         """Record one control step (the :class:`McapRecorder` interface)."""
         row = np.empty(SIGNAL_WIDTH)
@@ -1243,7 +1338,7 @@ class BackgroundMcapRecorder:
             # A signal in the middle of a write would leave half a frame in the pipe, and
             # the rows counted twice; the block goes whole or not at all.
             with _sigint_deferred():
-                self._send_frame(self._block[: self._n].tobytes())
+                self._send_frame(b"R" + self._block[: self._n].tobytes())
                 self._in.flush()
                 self._sent += self._n
                 self._n = 0
@@ -1297,8 +1392,10 @@ def background_writer_main(stdin: IO[bytes], stdout: IO[bytes]) -> int:
     """Body of the writer process of :class:`BackgroundMcapRecorder`.
 
     Protocol on stdin: frames of an 8-byte little-endian length and that many bytes; the
-    first frame is the pickled ``(path, McapRecorder kwargs)``, then blocks of flat rows
-    (float64), then an empty frame. Status lines (JSON) go to stdout.
+    first frame is the pickled ``(path, McapRecorder kwargs)``, then blocks: ``R`` and flat
+    rows (float64), or ``M``, the row count (8 bytes), the rows and their JSON messages
+    (:meth:`wmr_mujoco._jsonblock.BlockFormatter.format_joined`); then an empty frame.
+    Status lines (JSON) go to stdout.
     """
     import pickle
 
@@ -1335,8 +1432,14 @@ def background_writer_main(stdin: IO[bytes], stdout: IO[bytes]) -> int:
     try:
         with rec:
             while (data := frame()) is not None and data:
-                rows = np.frombuffer(data, dtype=np.float64).reshape(-1, SIGNAL_WIDTH)
-                rec.record_rows(rows)
+                if data[:1] == b"M":  # rows and their formatted messages
+                    n = int.from_bytes(data[1:9], "little")
+                    end = 9 + n * SIGNAL_WIDTH * 8
+                    rows = np.frombuffer(data[9:end], dtype=np.float64).reshape(n, SIGNAL_WIDTH)
+                    rec.record_rows(rows, data[end:])
+                else:  # b"R": rows only
+                    rows = np.frombuffer(data, dtype=np.float64, offset=1).reshape(-1, SIGNAL_WIDTH)
+                    rec.record_rows(rows)
                 rows_written += len(rows)
     except Exception as exc:
         say(status="error", kind=type(exc).__name__, message=str(exc))

@@ -667,6 +667,11 @@ class PathReference:
         Cost: a few microseconds (one path evaluation, a table lookup, three small arrays);
         the first call past the end of a lazily built table extends it, doubling its length.
         """
+        x, y, phi, u, w, u_dot, w_dot = self.sample_tuple(t)
+        return ReferenceSample(np.array((x, y, phi)), np.array((u, w)), np.array((u_dot, w_dot)))
+
+    def sample_tuple(self, t: float) -> tuple[float, float, float, float, float, float, float]:
+        """:meth:`sample` as plain floats ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')``."""
         if not 0.0 <= t < math.inf:
             raise ValueError(f"t must be finite and >= 0, got {t!r}")
         x, y, dx, dy, ddx, ddy, dddx, dddy = self.curve.jet(t)
@@ -712,7 +717,7 @@ class PathReference:
             along = dx * ddx + dy * ddy
             u_dot = along / u
             w_dot = ((dx * dddy - dy * dddx) - 2.0 * w * along) / speed2
-        return ReferenceSample(np.array((x, y, phi)), np.array((u, w)), np.array((u_dot, w_dot)))
+        return x, y, phi, u, w, u_dot, w_dot
 
     def path(self, t_end: float, n: int = 500) -> Array:
         """``(n, 2)`` points ``(x_r, y_r)`` (m) at ``linspace(0, t_end, n)``, for plotting."""

@@ -18,6 +18,8 @@ state and control vectors of ``mujoco.rollout`` (the lockstep batch engine,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -39,7 +41,7 @@ _WARNING_NAMES = [
 
 @jitable
 def measure(
-    qpos: list[float], qvel: list[float], d: float, phi_last: float
+    qpos: Sequence[float] | Array, qvel: Sequence[float] | Array, d: float, phi_last: float
 ) -> tuple[float, float, float, float, float, float]:
     """The measured state from the free joint's ``qpos`` (7) and ``qvel`` (6) entries.
 
@@ -64,6 +66,53 @@ def measure(
     )
     # hx, hy is not exactly unit when the chassis pitches; Pc sits d along the body x axis.
     return px + d * hx, py + d * hy, phi, vx * c + vy * s, w, -vx * s + vy * c
+
+
+KERNEL_INDEX = (
+    "qpos_root",
+    "qvel_root",
+    "qpos_wheel_right",
+    "qpos_wheel_left",
+    "dof_wheel_right",
+    "dof_wheel_left",
+    "ctrl_right",
+    "ctrl_left",
+)
+"""Entries of :meth:`Robot.kernel_arrays`' index array, in order."""
+
+
+@jitable
+def measure_data(
+    qpos: Array, qvel: Array, idx: NDArray[np.int64], d: float, phi_last: float
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`measure` on the whole ``qpos``/``qvel`` arrays, at the :data:`KERNEL_INDEX`."""
+    i, j = idx[0], idx[1]
+    return measure(qpos[i : i + 7], qvel[j : j + 6], d, phi_last)
+
+
+@jitable
+def wheel_data(
+    qpos: Array, qvel: Array, idx: NDArray[np.int64]
+) -> tuple[float, float, float, float]:
+    """``(angle_right, angle_left, speed_right, speed_left)`` as :meth:`Robot.wheels`."""
+    return qpos[idx[2]], qpos[idx[3]], qvel[idx[4]], qvel[idx[5]]
+
+
+@jitable
+def apply_data(
+    ctrl: Array,
+    qfrc: Array,
+    idx: NDArray[np.int64],
+    tau_r: float,
+    tau_l: float,
+    tau_d_r: float,
+    tau_d_l: float,
+) -> None:
+    """What :meth:`Robot.apply` writes, on the whole ``ctrl``/``qfrc_applied`` arrays."""
+    ctrl[idx[6]] = tau_r
+    ctrl[idx[7]] = tau_l
+    qfrc[idx[4]] = tau_d_r
+    qfrc[idx[5]] = tau_d_l
 
 
 class Robot:
@@ -236,6 +285,38 @@ class Robot:
         """
         self.apply(tau_r, tau_l, tau_d_r, tau_d_l)
         mujoco.mj_step(self.model, self.data)
+
+    def kernel_arrays(self) -> tuple[int, int, Array, Array, Array, Array, Any, NDArray[np.int64]]:
+        """What a compiled step loop needs to read and drive this robot without Python.
+
+        ``(model address, data address, qpos, qvel, ctrl, qfrc_applied, warning counts,
+        index)``: the arrays are views of ``MjData`` and ``index`` holds the
+        :data:`KERNEL_INDEX` entries for :func:`measure_data`, :func:`wheel_data` and
+        :func:`apply_data`.
+        """
+        (wr, wl), (dr, dl) = self._wheel_idx
+        cr, cl = self._ctrl_idx
+        index = np.array([self._qpos_root, self._qvel_root, wr, wl, dr, dl, cr, cl], np.int64)
+        data = self.data
+        return (
+            self.model._address,
+            data._address,
+            data.qpos,
+            data.qvel,
+            data.ctrl,
+            data.qfrc_applied,
+            self._warning_counts,
+            index,
+        )
+
+    @property
+    def heading(self) -> float:
+        """The unwrapped yaw of the last reading (rad)."""
+        return self._phi
+
+    @heading.setter
+    def heading(self, phi: float) -> None:
+        self._phi = float(phi)
 
     def has_warnings(self) -> bool:
         """Whether MuJoCo raised any warning since the last reset (cheap: every step)."""

@@ -145,6 +145,7 @@ def run(
     extra_recorders: Sequence[Recorder] = (),
     scenario_text: str | None = None,
     background_log: bool = True,
+    compiled: bool | None = None,
 ) -> RunOutcome:
     """Run ``scn``; with ``out_dir`` write ``run.mcap``, ``summary.json`` and ``plots/``.
 
@@ -152,7 +153,8 @@ def run(
     a separate process (``background_log``, see
     :class:`~wmr_mujoco.recording.BackgroundMcapRecorder`) unless ``live`` is on. The log is closed
     (indexed) whatever happens, Ctrl-C included; ``summary.json`` is written for diverged
-    and interrupted runs too.
+    and interrupted runs too. ``compiled`` chooses the step loop as in
+    :func:`~wmr_mujoco.sim.simulate` (default: the compiled one where it applies).
     """
     kind = plant or scn.plant
     parts = build(scn, plant=kind)
@@ -215,6 +217,7 @@ def run(
             recorders=recorders,
             progress=progress,
             plant_name=kind,
+            compiled=compiled,
         )
     summary = {"scenario": scn.name, **result.summary()}
     if out is not None:

@@ -25,6 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from wmr_mujoco import fastloop
 from wmr_mujoco.controllers import Controller
 from wmr_mujoco.disturbances import Disturbance
 from wmr_mujoco.dynamics import ScalarModel
@@ -235,6 +236,7 @@ def simulate(
     progress: bool | None = False,
     plant_name: str = "mujoco",
     on_step: Callable[[int], None] | None = None,
+    compiled: bool | None = None,
 ) -> SimResult:
     """Run one closed-loop simulation and return every signal.
 
@@ -246,6 +248,9 @@ def simulate(
         options: durations, steps, initial state, bounds, sensor.
         recorders: objects whose ``record(StepSignals)`` is called every control step.
         progress: show a tqdm progress bar (``None``: only on a terminal).
+        compiled: run the step loop compiled (:mod:`wmr_mujoco.fastloop`): ``None`` (default)
+            when it covers the configuration, ``True`` always (``ValueError`` saying why
+            not if it does not), ``False`` never. Both loops give the same numbers.
     """
     if abs(plant.timestep - options.dt) > 1e-12:
         raise ValueError(
@@ -265,6 +270,15 @@ def simulate(
     vel_noise = options.sensor.velocity_noise
     noisy = any(pose_noise) or any(vel_noise)
     history: deque[tuple[Triple, Pair]] = deque(maxlen=delay_steps + 1)
+
+    loop = None
+    if compiled is not False:
+        why = fastloop.unsupported(plant, controller, options, on_step)
+        if why is not None and compiled:
+            raise ValueError(f"the compiled step loop cannot run this: {why}")
+        use_compiled = why is None
+    else:
+        use_compiled = False
 
     # One flat row of floats per control step (columns in SIGNAL_NAMES order); the result's
     # signals are views of it. Writing a row costs one numpy call, not one per signal.
@@ -297,70 +311,90 @@ def simulate(
     interrupted = False
     k = 0
     recorded = 0  # steps whose signals every recorder has (what an interrupt keeps)
+    if use_compiled:
+        loop = fastloop.CompiledLoop(plant, controller, reference, disturbance, options, rng)
     wall0 = _time.perf_counter()
     try:
-        for k in range(n_steps):
-            t = k * control_dt
-            x, y, phi, u, w, slip, war, wal, wsr, wsl = plant.read()
-            pose_m: Triple = (x, y, phi)
-            v_m: Pair = (u, w)
-            if noisy:
-                nz = rng.standard_normal(5)
-                pose_m = (
-                    x + pose_noise[0] * nz[0],
-                    y + pose_noise[1] * nz[1],
-                    phi + pose_noise[2] * nz[2],
-                )
-                v_m = (u + vel_noise[0] * nz[3], w + vel_noise[1] * nz[4])
-            if delay_steps:
-                history.append((pose_m, v_m))
-                pose_m, v_m = history[0]
-            ref = reference.sample(t)
-            out = controller.compute(t, pose_m, v_m, ref)
-            tau_r, tau_l = out.tau
-            tau_d = disturbance(t)
-            q_r, v_r = ref.q, ref.v
-            x_r, y_r = float(q_r[0]), float(q_r[1])
-            flat[k] = (
-                t, x, y, phi, u, w, *pose_m, *v_m, war, wal, wsr, wsl,
-                x_r, y_r, float(q_r[2]), float(v_r[0]), float(v_r[1]),
-                *out.e, *out.v_star, *out.v_star_dot, out.d_hat, *out.s,
-                tau_r, tau_l, *out.tau_eq, *out.tau_fb, *out.tau_comp, *tau_d,
-                *out.tau_d_hat, slip,
-            )  # fmt: skip
-            if row_recorders:
-                row = flat[k]
-                for record_row in row_recorders:
-                    record_row(row)
-            if step_recorders:
-                sig = StepSignals(*split_row(flat[k]))
-                for rec in step_recorders:
-                    rec.record(sig)
-            recorded = k + 1
-            # Divergence: non-finite values, error or torque beyond the bounds. A sum is
-            # non-finite when any term is (NaN and inf propagate).
-            if not isfinite(x + y + phi + u + w + tau_r + tau_l):
-                reason = "non-finite state or torque"
-            elif (err := math.hypot(x - x_r, y - y_r)) > max_err:
-                reason = f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
-            elif (peak := max(abs(tau_r), abs(tau_l))) > max_tau:
-                reason = f"torque {peak:.3g} N m exceeds sim.max_torque = {max_tau} N m"
-            else:
-                plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
-                for i in range(1, substeps):
-                    tau_d = disturbance(t + i * dt)
-                    plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
-                reason = plant.problem()
-            if reason is not None:
-                diverged = True
-                k += 1
-                break
-            if bar is not None and k % update_every == 0:
-                bar.update(update_every)
-            if on_step is not None:
-                on_step(k)
+        if loop is not None:
+            k = 0
+            while k < n_steps:
+                done, code = loop.run(k, flat[k : k + min(fastloop.CHUNK, n_steps - k)])
+                rows = flat[k : k + done]
+                for rec in recorders:
+                    _deliver(rec, rows)
+                k += done
+                recorded = k
+                if code != fastloop.OK:
+                    reason = _compiled_reason(code, flat[k - 1], plant, options)
+                    diverged = True
+                    break
+                if bar is not None:
+                    bar.update(done)
         else:
-            k = n_steps
+            for k in range(n_steps):
+                t = k * control_dt
+                x, y, phi, u, w, slip, war, wal, wsr, wsl = plant.read()
+                pose_m: Triple = (x, y, phi)
+                v_m: Pair = (u, w)
+                if noisy:
+                    nz = rng.standard_normal(5)
+                    pose_m = (
+                        x + pose_noise[0] * nz[0],
+                        y + pose_noise[1] * nz[1],
+                        phi + pose_noise[2] * nz[2],
+                    )
+                    v_m = (u + vel_noise[0] * nz[3], w + vel_noise[1] * nz[4])
+                if delay_steps:
+                    history.append((pose_m, v_m))
+                    pose_m, v_m = history[0]
+                ref = reference.sample(t)
+                out = controller.compute(t, pose_m, v_m, ref)
+                tau_r, tau_l = out.tau
+                tau_d = disturbance(t)
+                q_r, v_r = ref.q, ref.v
+                x_r, y_r = float(q_r[0]), float(q_r[1])
+                flat[k] = (
+                    t, x, y, phi, u, w, *pose_m, *v_m, war, wal, wsr, wsl,
+                    x_r, y_r, float(q_r[2]), float(v_r[0]), float(v_r[1]),
+                    *out.e, *out.v_star, *out.v_star_dot, out.d_hat, *out.s,
+                    tau_r, tau_l, *out.tau_eq, *out.tau_fb, *out.tau_comp, *tau_d,
+                    *out.tau_d_hat, slip,
+                )  # fmt: skip
+                if row_recorders:
+                    row = flat[k]
+                    for record_row in row_recorders:
+                        record_row(row)
+                if step_recorders:
+                    sig = StepSignals(*split_row(flat[k]))
+                    for rec in step_recorders:
+                        rec.record(sig)
+                recorded = k + 1
+                # Divergence: non-finite values, error or torque beyond the bounds. A sum is
+                # non-finite when any term is (NaN and inf propagate).
+                if not isfinite(x + y + phi + u + w + tau_r + tau_l):
+                    reason = "non-finite state or torque"
+                elif (err := math.hypot(x - x_r, y - y_r)) > max_err:
+                    reason = (
+                        f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
+                    )
+                elif (peak := max(abs(tau_r), abs(tau_l))) > max_tau:
+                    reason = f"torque {peak:.3g} N m exceeds sim.max_torque = {max_tau} N m"
+                else:
+                    plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
+                    for i in range(1, substeps):
+                        tau_d = disturbance(t + i * dt)
+                        plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
+                    reason = plant.problem()
+                if reason is not None:
+                    diverged = True
+                    k += 1
+                    break
+                if bar is not None and k % update_every == 0:
+                    bar.update(update_every)
+                if on_step is not None:
+                    on_step(k)
+            else:
+                k = n_steps
     except KeyboardInterrupt:
         interrupted = True
         reason = "interrupted"
@@ -375,6 +409,33 @@ def simulate(
     # Views of the flat array, not copies: a long run's memory is the one array it keeps.
     signals = {name: v.T for name, v in zip(SIGNAL_NAMES, split_row(flat[:k].T), strict=True)}
     return SimResult(signals, diverged, reason, interrupted, wall, options, plant_name)
+
+
+def _deliver(recorder: Any, rows: Array) -> None:
+    """Hand consecutive rows to a recorder by the richest method it has."""
+    if hasattr(recorder, "record_rows"):
+        recorder.record_rows(rows)
+    elif hasattr(recorder, "record_row"):
+        for row in rows:
+            recorder.record_row(row)
+    else:
+        for row in rows:
+            recorder.record(StepSignals(*split_row(row)))
+
+
+def _compiled_reason(code: int, row: Array, plant: Plant, options: SimOptions) -> str:
+    """The plain loop's divergence message for a code of the compiled loop."""
+    sig = StepSignals(*split_row(row))
+    if code == fastloop.NON_FINITE:
+        return "non-finite state or torque"
+    if code == fastloop.POSITION:
+        err = math.hypot(sig.pose[0] - sig.q_r[0], sig.pose[1] - sig.q_r[1])
+        max_err = options.max_position_error
+        return f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
+    if code == fastloop.TORQUE:
+        peak = max(abs(sig.tau[0]), abs(sig.tau[1]))
+        return f"torque {peak:.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
+    return plant.problem() or "MuJoCo warning"
 
 
 def _rms(x: Array, axis: int = 0) -> Array:

@@ -5,8 +5,14 @@
 Prints a table and (with --json) a JSON file of:
 
   (a) a bare ``mj_step`` loop on models/scene.xml with constant controls;
-  (b) the paper-disturbance closed loop on MuJoCo, no logging;
-  (c) the same with the full MCAP log (until the log is closed and indexed);
+  (a2) the same loop compiled with numba, calling MuJoCo's C ``mj_step`` directly (what the
+      compiled step loop pays for the physics; the difference to (a) is the Python binding);
+  (b) the paper-disturbance closed loop on MuJoCo, no logging (the runner's default,
+      compiled step loop), and (b0) the same on the plain Python step loop;
+  (c) the same with the full MCAP log (until the log is closed and indexed), and (c0) on
+      the plain loop; (c') its steady-state cost per step, from runs of ``--duration`` and
+      three times that (the writer process's start and the log's close cancel); (c60) the
+      whole-run figure of (c) for a 60 s run (the paper's duration);
   (d) the same on the analytic plant;
   (e) batch throughput (robot-steps/s over all cores, local pool) against native
       ``mujoco.rollout`` open-loop throughput on the same model with the same thread count;
@@ -60,29 +66,79 @@ def bare_mj_step(n: int) -> float:
     return (time.perf_counter() - t0) / n
 
 
-def closed_loop(duration: float, *, plant: str, log: bool) -> float:
+def bare_mj_step_compiled(n: int) -> float:
+    """(a2) seconds per step of the loop of (a) compiled, calling the C ``mj_step`` directly."""
+    import numba
+
+    from wmr_mujoco import fastloop
+
+    model = mujoco.MjModel.from_xml_path(str(SCENE))
+    data = mujoco.MjData(model)
+    data.ctrl[:] = 1.0
+    step = fastloop._mj_step_function()
+
+    @numba.njit
+    def loop(fn: Any, m: int, d: int, n: int) -> None:
+        for _ in range(n):
+            fn(m, d)
+
+    loop(step, model._address, data._address, 100)  # compile and warm up
+    t0 = time.perf_counter()
+    loop(step, model._address, data._address, n)
+    return (time.perf_counter() - t0) / n
+
+
+def closed_loop(duration: float, *, plant: str, log: bool, compiled: bool = True) -> float:
     """(b), (c), (d): seconds per step of a whole run (setup excluded, log close included)."""
     from wmr_mujoco import runner, scenario
 
     scn = scenario.load("paper-disturbance", [f"sim.duration={duration}"])
+    loop = None if compiled else False
     with tempfile.TemporaryDirectory() as tmp:
         if not log:
-            outcome = runner.run(scn, plant=plant)
+            outcome = runner.run(scn, plant=plant, compiled=loop)
             return outcome.result.wall_time_s / len(outcome.result)
         t0 = time.perf_counter()
-        outcome = runner.run(scn, Path(tmp) / "run", plant=plant, log=True, plots=False)
+        outcome = runner.run(
+            scn, Path(tmp) / "run", plant=plant, log=True, plots=False, compiled=loop
+        )
         total = time.perf_counter() - t0
-        # The run's own setup (model compile, reference) is in ``total`` but not in the
-        # unlogged figure: remove it, measured on an unlogged run of no length.
-        setup = _setup_time(scn, plant)
+        # The run's own setup (model compile, reference, loading the compiled loop) is in
+        # ``total`` but not in the unlogged figure: remove it, measured on an unlogged run
+        # of one step.
+        setup = _setup_time(scn, plant, loop)
         return (total - setup) / len(outcome.result)
 
 
-def _setup_time(scn: Any, plant: str) -> float:
+def logged_marginal(duration: float, compiled: bool = True) -> float:
+    """(c') seconds per step of the logged loop in steady state: runs of ``duration`` and
+    three times that.
+
+    The difference of the two whole runs (setup, writer start, log close included in
+    both) over the extra steps: every fixed cost cancels.
+    """
+    from wmr_mujoco import runner, scenario
+
+    def whole(d: float) -> tuple[float, int]:
+        scn = scenario.load("paper-disturbance", [f"sim.duration={d}"])
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            out = runner.run(scn, Path(tmp) / "run", log=True, plots=False,
+                             compiled=None if compiled else False)  # fmt: skip
+            return time.perf_counter() - t0, len(out.result)
+
+    t1, n1 = whole(duration)
+    t2, n2 = whole(3 * duration)
+    return (t2 - t1) / (n2 - n1)
+
+
+def _setup_time(scn: Any, plant: str, compiled: bool | None) -> float:
     from wmr_mujoco import runner
 
     t0 = time.perf_counter()
-    runner.run(scn.with_overrides({"sim.duration": scn.sim.control_dt}), plant=plant)
+    runner.run(
+        scn.with_overrides({"sim.duration": scn.sim.control_dt}), plant=plant, compiled=compiled
+    )
     return time.perf_counter() - t0
 
 
@@ -169,8 +225,17 @@ def main() -> None:
         "python": platform.python_version(), "mujoco": mujoco.__version__,
         "numpy": np.__version__, "load_average": os.getloadavg()}}  # fmt: skip
     a, a_all = median_of(reps, lambda: bare_mj_step(n))
+    a2, a2_all = median_of(reps, lambda: bare_mj_step_compiled(n))
     b, b_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=False))
     c, c_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=True))
+    cm, cm_all = median_of(reps, lambda: logged_marginal(duration))
+    c60, c60_all = median_of(max(1, reps // 2), lambda: closed_loop(60.0, plant="mujoco", log=True))
+    b0, b0_all = median_of(
+        reps, lambda: closed_loop(duration, plant="mujoco", log=False, compiled=False)
+    )
+    c0, c0_all = median_of(
+        reps, lambda: closed_loop(duration, plant="mujoco", log=True, compiled=False)
+    )
     d, d_all = median_of(reps, lambda: closed_loop(duration, plant="analytic", log=False))
     runs = max(2 * cores, 4)
     e, e_all = median_of(max(1, reps // 2), lambda: batch_throughput(runs, duration, cores))
@@ -181,12 +246,19 @@ def main() -> None:
     native_best = max(native, native_b)
     res["per_step_us"] = {
         "a_bare_mj_step": a * 1e6,
+        "a2_bare_mj_step_compiled": a2 * 1e6,
         "b_closed_loop_mujoco": b * 1e6,
         "c_closed_loop_mujoco_logged": c * 1e6,
+        "c_marginal_closed_loop_mujoco_logged": cm * 1e6,
+        "c60_closed_loop_mujoco_logged_60s_run": c60 * 1e6,
+        "b0_closed_loop_mujoco_plain_loop": b0 * 1e6,
+        "c0_closed_loop_mujoco_logged_plain_loop": c0 * 1e6,
         "d_closed_loop_analytic": d * 1e6,
     }
     res["samples_us"] = {k: [v * 1e6 for v in vs] for k, vs in
-                         {"a": a_all, "b": b_all, "c": c_all, "d": d_all}.items()}  # fmt: skip
+                         {"a": a_all, "a2": a2_all, "b": b_all, "c": c_all,
+                          "c_marginal": cm_all, "c60": c60_all, "b0": b0_all, "c0": c0_all,
+                          "d": d_all}.items()}  # fmt: skip
     res["throughput_steps_per_s"] = {
         "e_batch_local_pool": e,
         "e2_batch_lockstep": e2,
@@ -197,7 +269,10 @@ def main() -> None:
         "samples": {"batch": e_all, "lockstep": e2_all, "native": native_all,
                     "native_lockstep_size": native_b_all},
     }  # fmt: skip
-    res["ratios"] = {"b/a": b / a, "c/a": c / a, "e/native": e / native,
+    res["ratios"] = {"b/a": b / a, "c/a": c / a, "c_marginal/a": cm / a, "c60/a": c60 / a,
+                     "b/a2": b / a2,
+                     "c/a2": c / a2,
+                     "b0/a": b0 / a, "c0/a": c0 / a, "e/native": e / native,
                      "e2/native": e2 / native_best}  # fmt: skip
     if not args.no_memory:
         short, long = peak_memory_mb(60.0), peak_memory_mb(600.0)
@@ -212,8 +287,13 @@ def main() -> None:
     print(f"median of {reps} repetitions, {duration:g} s simulated at 1 ms\n")
     rows = [
         ("(a) bare mj_step loop", f"{a * 1e6:8.2f} us/step", "1.00"),
+        ("(a2) bare mj_step loop, compiled", f"{a2 * 1e6:8.2f} us/step", f"{a2 / a:.2f}"),
         ("(b) closed loop, MuJoCo", f"{b * 1e6:8.2f} us/step", f"{b / a:.2f}"),
         ("(c) closed loop, MuJoCo, full MCAP log", f"{c * 1e6:8.2f} us/step", f"{c / a:.2f}"),
+        ("(c') the same, steady state (marginal)", f"{cm * 1e6:8.2f} us/step", f"{cm / a:.2f}"),
+        ("(c60) the same, whole 60 s run", f"{c60 * 1e6:8.2f} us/step", f"{c60 / a:.2f}"),
+        ("(b0) closed loop, plain Python loop", f"{b0 * 1e6:8.2f} us/step", f"{b0 / a:.2f}"),
+        ("(c0) the same with the full log", f"{c0 * 1e6:8.2f} us/step", f"{c0 / a:.2f}"),
         ("(d) closed loop, analytic plant", f"{d * 1e6:8.2f} us/step", f"{d / a:.2f}"),
         (f"(e) batch, local pool, {cores} workers", f"{e:8.0f} steps/s", f"{e / native:.2f}"),
         (f"(e2) batch, lockstep, {ls_runs} runs", f"{e2:8.0f} steps/s", f"{e2 / native_best:.2f}"),
@@ -229,8 +309,10 @@ def main() -> None:
               f"{s60['writer_mib']:.0f} MiB); 600 s run: {s600['run_mib']:.0f} MiB (writer "
               f"{s600['writer_mib']:.0f} MiB); kept result arrays grow by "
               f"{m['kept_arrays_growth_mib']:.0f} MiB")  # fmt: skip
-    print("\ntargets (issue 7): (c)/(a) <= 2.5: "
-          f"{'met' if c / a <= 2.5 else 'NOT met'} ({c / a:.2f}); (e)/native >= 0.5: "
+    print(f"\nagainst the compiled bare loop (a2): (b) x{b / a2:.2f}, (c) x{c / a2:.2f}")
+    print("targets (issue 7): (c)/(a) <= 2.5: "
+          f"{'met' if c / a <= 2.5 else 'NOT met'} ({c / a:.2f}; steady state (c')/(a) "
+          f"{cm / a:.2f}); (e)/native >= 0.5: "
           f"{'met' if e / native >= 0.5 else 'NOT met'} ({e / native:.2f}); (e2)/native >= 0.5: "
           f"{'met' if e2 / native_best >= 0.5 else 'NOT met'} ({e2 / native_best:.2f}, "
           "against the faster native figure)")  # fmt: skip

@@ -111,3 +111,30 @@ def test_a_log_of_the_compiled_loop_holds_what_the_plain_loop_logs(tmp_path: Pat
     for key in a:
         np.testing.assert_array_equal(b[key], a[key], err_msg=key)
     np.testing.assert_array_equal(b["tau"], fast.result.tau)
+
+
+@pytest.mark.parametrize(
+    ("kind", "d", "options"),
+    [
+        ("sinusoid", 0.3, {}),
+        ("sinusoid", 0.0, {}),
+        ("circle", 0.3, {}),
+        ("figure_eight", 0.2, {}),
+        ("line", 0.3, {"phi0": 0.4}),
+        ("waypoints", 0.3, {"points": [[0, 0], [1, 0.5], [2, 0], [3, 1]]}),
+    ],
+)
+def test_compiled_reference_samples_are_sample_tuples(kind, d, options):
+    """The compiled reference sampler of the fast loop is the scalar sample, bit for bit,
+    across period wraps (25 s of a 10 s-periodic path) and past the last waypoint."""
+    from wmr_mujoco.reference import make_reference, reference_block
+
+    ref = make_reference(kind, d=d, **options)
+    dt, n = 0.001, 25_000
+    out = np.empty((n, 7))
+    reference_block(*ref.compiled_args(n * dt), 0, dt, out)  # the same code, in Python
+    fast = np.empty((n, 7))
+    fastloop._kernel()[2](*ref.compiled_args(n * dt), 0, dt, fast)  # compiled
+    plain = np.array([ref.sample_tuple(k * dt) for k in range(n)])
+    np.testing.assert_array_equal(out, plain)
+    np.testing.assert_array_equal(fast, plain)

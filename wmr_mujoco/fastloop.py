@@ -184,7 +184,13 @@ def _kernel() -> Any:
                 break
         return k, code, phi, d_hat, torque_state
 
-    _KERNEL = (numba.njit(cache=True, nogil=True)(chunk), _mj_step_function())
+    from wmr_mujoco.reference import reference_block
+
+    _KERNEL = (
+        numba.njit(cache=True, nogil=True)(chunk),
+        _mj_step_function(),
+        numba.njit(cache=True, nogil=True)(reference_block),
+    )
     return _KERNEL
 
 
@@ -226,7 +232,7 @@ class CompiledLoop:
         options: Any,
         rng: np.random.Generator,
     ) -> None:
-        self.kernel, self.mj_step = _kernel()
+        self.kernel, self.mj_step, self.reference_kernel = _kernel()
         self.robot = plant.robot
         self.arrays = self.robot.kernel_arrays()
         self.controller = controller
@@ -242,6 +248,8 @@ class CompiledLoop:
         noise = (*options.sensor.pose_noise, *options.sensor.velocity_noise)
         self.noise_std = np.array(noise) if any(noise) else None
         self.sample = getattr(reference, "sample_tuple", None) or _tuple_sampler(reference)
+        # A built-in path is sampled compiled too (the same functions as sample_tuple).
+        self.compiled_reference = bool(getattr(reference, "compilable", False))
         # Compile (or load from the disk cache) now, outside the run's timed loop.
         self.run(0, np.empty((0, SIGNAL_WIDTH)))
 
@@ -253,7 +261,12 @@ class CompiledLoop:
         n = len(out)
         cdt, sub = self.control_dt, self.substeps
         sample = self.sample
-        ref = np.array([sample((k0 + k) * cdt) for k in range(n)], dtype=np.float64).reshape(n, 7)
+        if self.compiled_reference:
+            ref = np.empty((n, 7))
+            args = self.reference.compiled_args((k0 + n) * cdt)
+            self.reference_kernel(*args, k0, cdt, ref)
+        else:
+            ref = np.array([sample((k0 + k) * cdt) for k in range(n)], np.float64).reshape(n, 7)
         tau_d = self._tau_d(k0, n)
         if self.noise_std is not None:
             noise = self.rng.standard_normal((n, 5)) * self.noise_std

@@ -673,10 +673,13 @@ class _Publisher:
         self._closed = False
         self._context = foxglove.Context()
         self._json_channels = []
+        # The same templates as bytes: a block's numbers stay bytes from orjson to the log.
+        self._byte_channels: list[tuple[Any, bytes, Any]] = []
         for topic in CUSTOM_TOPICS:
             channel = foxglove.Channel(topic, schema=_json_schema(topic), context=self._context)
             tmpl, getter = _template(topic)
             self._json_channels.append((channel.base.log, tmpl, getter, topic))
+            self._byte_channels.append((channel.base.log, tmpl.encode(), getter))
 
         self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
         self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
@@ -835,18 +838,29 @@ class _Publisher:
             _ns(float(bad))  # raises, naming the time
         # round(t * 1e9) per row, vectorised: both round half to even on the same product.
         stamps: list[int] = np.rint(times * _NS).astype(np.int64).tolist()
-        formatter = _block_formatter()
-        texts = formatter.format(ext) if joined is None else formatter.split(joined, len(rows))
-        messages = [(ch[0], text) for ch, text in zip(self._json_channels, texts, strict=True)]
         paced = self._live is not None and self._live.speed is not None
         next_tf, next_scene = self._next_tf, self._next_scene
         all_finite = all(finite)
+        messages: list[tuple[Any, list[bytes]]] = []
+        lines: list[bytes] = []
+        if joined is not None:
+            texts = _block_formatter().split(joined, len(rows))
+            messages = [(ch[0], text) for ch, text in zip(self._json_channels, texts, strict=True)]
+        else:
+            # Formatted here, row by row from one orjson text: no compiled code (and no
+            # numba import) in a writer process fed by the plain step loop.
+            lines = orjson.dumps(ext, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].split(b"],[")
+        byte_channels = self._byte_channels
         for i, t_ns in enumerate(stamps):
-            if all_finite or finite[i]:
-                for log, texts in messages:
-                    log(texts[i], t_ns)
-            else:
+            if not (all_finite or finite[i]):
                 self._record_nonfinite(ext[i].tolist(), t_ns)
+            elif joined is not None:
+                for log, msgs in messages:
+                    log(msgs[i], t_ns)
+            else:
+                strs = lines[i].split(b",")
+                for log, tmpl, getter in byte_channels:
+                    log(tmpl % getter(strs), t_ns)
             if t_ns >= next_tf or t_ns >= next_scene:
                 sig = StepSignals(*split_row(rows[i]))
                 if t_ns >= next_tf:
@@ -1222,6 +1236,36 @@ class McapRecorder(_Publisher):
         return self
 
 
+def start_writer_process() -> Any:
+    """Start a log writer process (``python -m wmr_mujoco._mcap_writer``) for a
+    :class:`BackgroundMcapRecorder` to adopt (``process=``).
+
+    Its interpreter start and imports take a few tenths of a second; started before the
+    run's model and reference are built, they happen meanwhile on the other core.
+    """
+    import subprocess
+    import sys
+
+    return subprocess.Popen(
+        [sys.executable, "-m", "wmr_mujoco._mcap_writer"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
+
+
+def _end_writer(process: Any) -> None:
+    """End a writer process that was never given a log (it exits at end of input)."""
+    with contextlib.suppress(OSError):
+        process.stdin.close()
+    try:
+        process.wait(10)
+    except Exception:
+        process.kill()
+        process.wait()
+    with contextlib.suppress(OSError):
+        process.stdout.close()
+
+
 class BackgroundMcapRecorder:
     """A :class:`McapRecorder` running in a writer process: the step loop only copies rows.
 
@@ -1248,21 +1292,24 @@ class BackgroundMcapRecorder:
         FileExistsError, ValueError: as :class:`McapRecorder`, before anything is written.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, block_rows: int = 250, **kwargs: Any):
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        block_rows: int = 250,
+        process: Any = None,
+        **kwargs: Any,
+    ):
         import pickle
-        import subprocess
-        import sys
 
         if kwargs.get("live") is not None:
             raise ValueError("BackgroundMcapRecorder does not stream live; use McapRecorder")
         self.path = Path(path)
         if self.path.exists() and not kwargs.get("overwrite", False):
+            if process is not None:
+                _end_writer(process)
             raise FileExistsError(f"refusing to overwrite existing log {str(self.path)!r}")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "wmr_mujoco._mcap_writer"],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-        )
+        self._proc = process if process is not None else start_writer_process()
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._in, self._out = self._proc.stdin, self._proc.stdout
         _widen_pipe(self._in)

@@ -33,7 +33,6 @@ continuous in time (not wrapped to ``(-pi, pi]``): on a circle it grows without 
 
 from __future__ import annotations
 
-import bisect
 import inspect
 import math
 from abc import ABC, abstractmethod
@@ -44,6 +43,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from wmr_mujoco._jit import jitable
 
 Array = NDArray[np.float64]
 
@@ -56,6 +57,7 @@ DEFAULT_STEP_S = 1e-3
 """Grid step (s) of the heading table of :class:`PathReference`."""
 
 _TWO_PI = 2.0 * math.pi
+atan2, cos, floor, sin, sqrt = math.atan2, math.cos, math.floor, math.sin, math.sqrt
 
 
 # -- validation helpers ------------------------------------------------------------------
@@ -118,97 +120,158 @@ class Path(ABC):
         return flat.reshape((*times.shape, 4, 2))
 
 
+PATH_KINDS = ("sinusoid", "circle", "figure_eight", "line", "waypoints")
+"""Codes of the path kinds in :func:`path_jet` (their index)."""
+
+
+@jitable
+def sinusoid_jet(p: Sequence[float], t: float) -> Jet:
+    """The sinusoid ``(x0 + vx t, y0 + a sin(w t))``; ``p = (x0, vx, y0, a, w)``."""
+    x0, vx, y0, a, w = p[0], p[1], p[2], p[3], p[4]
+    s, c = sin(w * t), cos(w * t)
+    aw = a * w
+    return (x0 + vx * t, y0 + a * s, vx, aw * c, 0.0, -aw * w * s, 0.0, -aw * w * w * c)
+
+
+@jitable
+def circle_jet(p: Sequence[float], t: float) -> Jet:
+    """The circle of radius r about (cx, cy) at angular rate k; ``p = (cx, cy, r, k, phase)``."""
+    cx, cy, r, k, phase = p[0], p[1], p[2], p[3], p[4]
+    theta = phase + k * t
+    c, s = cos(theta), sin(theta)
+    rk, rk2, rk3 = r * k, r * k * k, r * k * k * k
+    return (cx + r * c, cy + r * s, -rk * s, rk * c, -rk2 * c, -rk2 * s, rk3 * s, -rk3 * c)
+
+
+@jitable
+def figure_eight_jet(p: Sequence[float], t: float) -> Jet:
+    """The lemniscate ``(cx + a sin wt, cy + a/2 sin 2wt)``; ``p = (cx, cy, a, w)``."""
+    cx, cy, a, w = p[0], p[1], p[2], p[3]
+    s1, c1 = sin(w * t), cos(w * t)
+    s2, c2 = sin(2.0 * w * t), cos(2.0 * w * t)
+    aw, aw2, aw3 = a * w, a * w * w, a * w * w * w
+    return (
+        cx + a * s1,
+        cy + 0.5 * a * s2,
+        aw * c1,
+        aw * c2,
+        -aw2 * s1,
+        -2.0 * aw2 * s2,
+        -aw3 * c1,
+        -4.0 * aw3 * c2,
+    )
+
+
+@jitable
+def line_jet(p: Sequence[float], t: float) -> Jet:
+    """The line from (x0, y0) at velocity (vx, vy); ``p = (x0, y0, vx, vy)``."""
+    x0, y0, vx, vy = p[0], p[1], p[2], p[3]
+    return (x0 + vx * t, y0 + vy * t, vx, vy, 0.0, 0.0, 0.0, 0.0)
+
+
+@jitable
+def spline_jet(
+    knots: Sequence[float], coef: Any, end: Sequence[float], end_time: float, t: float
+) -> Jet:
+    """The waypoint spline (:class:`_Spline`): ``coef[i]`` on ``[knots[i], knots[i+1]]``."""
+    if t >= end_time:
+        dt = t - end_time
+        return (end[0] + end[2] * dt, end[1] + end[3] * dt, end[2], end[3], 0.0, 0.0, 0.0, 0.0)
+    # bisect_right(knots, t) - 1, clipped at 0, written out so that it also compiles.
+    lo, hi = 0, len(knots)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t < knots[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = max(lo - 1, 0)
+    tau = t - knots[i]
+    c = coef[i]
+    y0x, y0y, bx, by, cx, cy, ex, ey = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    return (
+        y0x + (bx + (cx + ex * tau) * tau) * tau,
+        y0y + (by + (cy + ey * tau) * tau) * tau,
+        bx + (2.0 * cx + 3.0 * ex * tau) * tau,
+        by + (2.0 * cy + 3.0 * ey * tau) * tau,
+        2.0 * cx + 6.0 * ex * tau,
+        2.0 * cy + 6.0 * ey * tau,
+        6.0 * ex,
+        6.0 * ey,
+    )
+
+
+@jitable
+def path_jet(
+    kind: int,
+    params: Sequence[float],
+    knots: Sequence[float],
+    coef: Any,
+    end: Sequence[float],
+    end_time: float,
+    t: float,
+) -> Jet:
+    """The jet of the path of kind ``kind`` (:data:`PATH_KINDS`) at time ``t``."""
+    if kind == 0:
+        return sinusoid_jet(params, t)
+    if kind == 1:
+        return circle_jet(params, t)
+    if kind == 2:
+        return figure_eight_jet(params, t)
+    if kind == 3:
+        return line_jet(params, t)
+    return spline_jet(knots, coef, end, end_time, t)
+
+
 class _Sinusoid(Path):
+    kind = 0
+
     def __init__(self, x0: float, vx: float, y0: float, amplitude: float, omega: float) -> None:
         self.name = "sinusoid"
-        self._x0, self._vx, self._y0 = x0, vx, y0
-        self._a, self._w = amplitude, omega
+        self.params = (x0, vx, y0, amplitude, omega)
         self.period = _TWO_PI / omega
 
     def jet(self, t: float) -> Jet:
-        a, w = self._a, self._w
-        s, c = math.sin(w * t), math.cos(w * t)
-        aw = a * w
-        return (
-            self._x0 + self._vx * t,
-            self._y0 + a * s,
-            self._vx,
-            aw * c,
-            0.0,
-            -aw * w * s,
-            0.0,
-            -aw * w * w * c,
-        )
+        return sinusoid_jet(self.params, t)
 
 
 class _Circle(Path):
+    kind = 1
+
     def __init__(
         self, center: tuple[float, float], radius: float, speed: float, phase: float
     ) -> None:
         self.name = "circle"
-        self._cx, self._cy = center
-        self._r, self._rate, self._phase = radius, speed / radius, phase
-        self.period = _TWO_PI / self._rate
+        rate = speed / radius
+        self.params = (center[0], center[1], radius, rate, phase)
+        self.period = _TWO_PI / rate
 
     def jet(self, t: float) -> Jet:
-        r, k = self._r, self._rate
-        theta = self._phase + k * t
-        c, s = math.cos(theta), math.sin(theta)
-        rk, rk2, rk3 = r * k, r * k * k, r * k * k * k
-        return (
-            self._cx + r * c,
-            self._cy + r * s,
-            -rk * s,
-            rk * c,
-            -rk2 * c,
-            -rk2 * s,
-            rk3 * s,
-            -rk3 * c,
-        )
+        return circle_jet(self.params, t)
 
 
 class _FigureEight(Path):
+    kind = 2
+
     def __init__(self, center: tuple[float, float], amplitude: float, period: float) -> None:
         self.name = "figure_eight"
-        self._cx, self._cy = center
-        self._a, self._w = amplitude, _TWO_PI / period
+        self.params = (center[0], center[1], amplitude, _TWO_PI / period)
         self.period = period
 
     def jet(self, t: float) -> Jet:
-        a, w = self._a, self._w
-        s1, c1 = math.sin(w * t), math.cos(w * t)
-        s2, c2 = math.sin(2.0 * w * t), math.cos(2.0 * w * t)
-        aw, aw2, aw3 = a * w, a * w * w, a * w * w * w
-        return (
-            self._cx + a * s1,
-            self._cy + 0.5 * a * s2,
-            aw * c1,
-            aw * c2,
-            -aw2 * s1,
-            -2.0 * aw2 * s2,
-            -aw3 * c1,
-            -4.0 * aw3 * c2,
-        )
+        return figure_eight_jet(self.params, t)
 
 
 class _Line(Path):
+    kind = 3
+
     def __init__(self, start: tuple[float, float], heading: float, speed: float) -> None:
         self.name = "line"
-        self._x0, self._y0 = start
-        self._vx, self._vy = speed * math.cos(heading), speed * math.sin(heading)
+        self.params = (start[0], start[1], speed * math.cos(heading), speed * math.sin(heading))
         self.end_time = 0.0
 
     def jet(self, t: float) -> Jet:
-        return (
-            self._x0 + self._vx * t,
-            self._y0 + self._vy * t,
-            self._vx,
-            self._vy,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        )
+        return line_jet(self.params, t)
 
 
 class _Spline(Path):
@@ -217,6 +280,9 @@ class _Spline(Path):
     The natural end condition (``p'' = 0`` at both ends) makes the straight continuation
     after the last waypoint C2, so ``phi_r`` and ``v_r`` stay smooth there.
     """
+
+    kind = 4
+    params = ()
 
     def __init__(self, points: Array, speed: float) -> None:
         self.name = "waypoints"
@@ -254,23 +320,7 @@ class _Spline(Path):
         )
 
     def jet(self, t: float) -> Jet:
-        if t >= self.end_time:
-            px, py, vx, vy = self._end
-            dt = t - self.end_time
-            return (px + vx * dt, py + vy * dt, vx, vy, 0.0, 0.0, 0.0, 0.0)
-        i = max(bisect.bisect_right(self._knots, t) - 1, 0)
-        tau = t - self._knots[i]
-        y0x, y0y, bx, by, cx, cy, ex, ey = self._coef[i]
-        return (
-            y0x + (bx + (cx + ex * tau) * tau) * tau,
-            y0y + (by + (cy + ey * tau) * tau) * tau,
-            bx + (2.0 * cx + 3.0 * ex * tau) * tau,
-            by + (2.0 * cy + 3.0 * ey * tau) * tau,
-            2.0 * cx + 6.0 * ex * tau,
-            2.0 * cy + 6.0 * ey * tau,
-            6.0 * ex,
-            6.0 * ey,
-        )
+        return spline_jet(self._knots, self._coef, self._end, self.end_time, t)
 
 
 def sinusoid(
@@ -421,6 +471,95 @@ class Reference(Protocol):
     def path(self, t_end: float, n: int = 500) -> Array:
         """``(n, 2)`` points ``(x_r, y_r)`` (m) at ``linspace(0, t_end, n)``, for plotting."""
         ...
+
+
+@jitable
+def reference_from_jet(
+    jet: Jet,
+    t: float,
+    period: float,
+    turn: float,
+    inv_h: float,
+    h: float,
+    d: float,
+    inv_d: float,
+    phis: Sequence[float],
+    ws: Sequence[float],
+) -> tuple[float, float, float, float, float, float, float]:
+    """Eq. 4: the reference robot at ``t`` from the path's ``jet`` and the heading table.
+
+    Returns ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')`` (:meth:`PathReference.sample`).
+    ``period`` is 0 unless the table covers one period and repeats (``turn``: the heading
+    gained per period); ``phis``/``ws`` are the nodes' ``phi_r`` and ``w_r`` at steps of
+    ``h = 1 / inv_h`` s, covering ``t`` (the caller extends them).
+    """
+    x, y, dx, dy, ddx, ddy, dddx, dddy = jet
+    if period > 0.0:
+        n_periods = floor(t / period)
+        local = t - n_periods * period
+        offset = n_periods * turn
+    else:
+        local, offset = t, 0.0
+    pos = local * inv_h
+    k = int(pos)
+    if k + 1 >= len(phis):  # rounding at the end of a period
+        k = len(phis) - 2
+    if d > 0.0:
+        # Cubic Hermite on [t_k, t_k+1] with slopes w_r = phi_r' (an O(h^4) interpolant).
+        s = pos - k
+        s2 = s * s
+        s3 = s2 * s
+        phi = (
+            (2.0 * s3 - 3.0 * s2 + 1.0) * phis[k]
+            + (s3 - 2.0 * s2 + s) * h * ws[k]
+            + (3.0 * s2 - 2.0 * s3) * phis[k + 1]
+            + (s3 - s2) * h * ws[k + 1]
+            + offset
+        )
+        c, sn = cos(phi), sin(phi)
+        u = dx * c + dy * sn
+        w = (dy * c - dx * sn) * inv_d
+        u_dot = ddx * c + ddy * sn + d * w * w
+        w_dot = (ddy * c - ddx * sn - w * u) * inv_d
+    else:
+        tangent = atan2(dy, dx)
+        phi = tangent + _TWO_PI * round((phis[k] + offset - tangent) / _TWO_PI)
+        speed2 = dx * dx + dy * dy
+        u = sqrt(speed2)
+        w = (dx * ddy - dy * ddx) / speed2
+        along = dx * ddx + dy * ddy
+        u_dot = along / u
+        w_dot = ((dx * dddy - dy * dddx) - 2.0 * w * along) / speed2
+    return x, y, phi, u, w, u_dot, w_dot
+
+
+@jitable
+def reference_block(
+    kind: int,
+    params: Any,
+    knots: Any,
+    coef: Any,
+    end: Any,
+    end_time: float,
+    period: float,
+    turn: float,
+    inv_h: float,
+    h: float,
+    d: float,
+    inv_d: float,
+    phis: Any,
+    ws: Any,
+    k0: int,
+    dt: float,
+    out: Any,
+) -> None:
+    """``out[i] = reference at (k0 + i) dt`` for every row of ``out`` ``(n, 7)``, compiled."""
+    for i in range(out.shape[0]):
+        t = (k0 + i) * dt
+        jet = path_jet(kind, params, knots, coef, end, end_time, t)
+        r = reference_from_jet(jet, t, period, turn, inv_h, h, d, inv_d, phis, ws)
+        for j in range(7):
+            out[i, j] = r[j]
 
 
 class PathReference:
@@ -674,50 +813,46 @@ class PathReference:
         """:meth:`sample` as plain floats ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')``."""
         if not 0.0 <= t < math.inf:
             raise ValueError(f"t must be finite and >= 0, got {t!r}")
-        x, y, dx, dy, ddx, ddy, dddx, dddy = self.curve.jet(t)
-        if self._period is not None:
-            n_periods = math.floor(t / self._period)
-            local = t - n_periods * self._period
-            offset = n_periods * self._turn
-        else:
-            local, offset = t, 0.0
-        pos = local * self._inv_h
-        k = int(pos)
-        if k + 1 >= len(self._phi):
-            if self._period is None:
-                self._ensure(t)
-            else:  # rounding at the end of a period
-                k = len(self._phi) - 2
-        phis = self._phi
-        if self.d > 0.0:
-            # Cubic Hermite on [t_k, t_k+1] with slopes w_r = phi_r' (an O(h^4) interpolant).
-            s = pos - k
-            s2 = s * s
-            s3 = s2 * s
-            ws, h = self._w, self._h
-            phi = (
-                (2.0 * s3 - 3.0 * s2 + 1.0) * phis[k]
-                + (s3 - 2.0 * s2 + s) * h * ws[k]
-                + (3.0 * s2 - 2.0 * s3) * phis[k + 1]
-                + (s3 - s2) * h * ws[k + 1]
-                + offset
-            )
-            c, sn = math.cos(phi), math.sin(phi)
-            d = self.d
-            u = dx * c + dy * sn
-            w = (dy * c - dx * sn) * self._inv_d
-            u_dot = ddx * c + ddy * sn + d * w * w
-            w_dot = (ddy * c - ddx * sn - w * u) * self._inv_d
-        else:
-            tangent = math.atan2(dy, dx)
-            phi = tangent + _TWO_PI * round((phis[k] + offset - tangent) / _TWO_PI)
-            speed2 = dx * dx + dy * dy
-            u = math.sqrt(speed2)
-            w = (dx * ddy - dy * ddx) / speed2
-            along = dx * ddx + dy * ddy
-            u_dot = along / u
-            w_dot = ((dx * dddy - dy * dddx) - 2.0 * w * along) / speed2
-        return x, y, phi, u, w, u_dot, w_dot
+        if self._period is None and int(t * self._inv_h) + 1 >= len(self._phi):
+            self._ensure(t)
+        return reference_from_jet(self.curve.jet(t), t, *self._table())
+
+    def _table(self) -> tuple[Any, ...]:
+        """The heading table's arguments of :func:`reference_from_jet` after ``jet`` and ``t``."""
+        period = 0.0 if self._period is None else self._period
+        return (period, self._turn, self._inv_h, self._h, self.d, self._inv_d, self._phi, self._w)
+
+    @property
+    def compilable(self) -> bool:
+        """Whether the path is a built-in one, whose jet :func:`path_jet` computes."""
+        return type(self.curve) in (_Sinusoid, _Circle, _FigureEight, _Line, _Spline)
+
+    def compiled_args(self, t_end: float) -> tuple[Any, ...]:
+        """Everything :func:`reference_block` needs to sample up to ``t_end`` (s) compiled.
+
+        Extends the heading table to cover ``t_end`` first; the arrays are views of the
+        table, valid until it is extended again.
+        """
+        if not self.compilable:
+            raise TypeError(f"path {type(self.curve).__name__} has no compiled jet")
+        if self._period is None and int(t_end * self._inv_h) + 1 >= len(self._phi):
+            self._ensure(t_end)
+        curve = self.curve
+        knots = np.asarray(getattr(curve, "_knots", (0.0,)), dtype=np.float64)
+        coef = np.asarray(getattr(curve, "_coef", ((0.0,) * 8,)), dtype=np.float64)
+        end = np.asarray(getattr(curve, "_end", (0.0,) * 4), dtype=np.float64)
+        table = self._table()
+        return (
+            int(curve.kind),  # type: ignore[attr-defined]
+            np.asarray(curve.params or (0.0,), dtype=np.float64),  # type: ignore[attr-defined]
+            knots,
+            coef,
+            end,
+            float(curve.end_time),
+            *table[:6],
+            np.frombuffer(self._phi, dtype=np.float64),
+            np.frombuffer(self._w, dtype=np.float64),
+        )
 
     def path(self, t_end: float, n: int = 500) -> Array:
         """``(n, 2)`` points ``(x_r, y_r)`` (m) at ``linspace(0, t_end, n)``, for plotting."""

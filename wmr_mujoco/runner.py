@@ -157,14 +157,32 @@ def run(
     :func:`~wmr_mujoco.sim.simulate` (default: the compiled one where it applies).
     """
     kind = plant or scn.plant
-    parts = build(scn, plant=kind)
     out = Path(out_dir) if out_dir is not None else None
     do_log = scn.output["log"] if log is None else log
     do_plots = scn.output["plots"] if plots is None else plots
+    writer_process = None
+    if out is not None and do_log and not live and background_log:
+        from wmr_mujoco.recording import _end_writer, start_writer_process
+
+        # The writer's interpreter starts while the model and the reference are built.
+        writer_process = start_writer_process()
+    try:
+        parts = build(scn, plant=kind)
+    except BaseException:
+        if writer_process is not None:
+            _end_writer(writer_process)
+        raise
     files: list[Path] = []
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     with ExitStack() as stack:
+        if writer_process is not None:
+
+            def end_unadopted() -> None:  # a recorder that adopts the writer ends it itself
+                if writer_process is not None:
+                    _end_writer(writer_process)
+
+            stack.callback(end_unadopted)
         recorders: list[Recorder] = list(extra_recorders)
         live_opts = None
         if live:
@@ -200,7 +218,8 @@ def run(
             if live_opts is not None or not background_log:
                 recorder = McapRecorder(mcap_path, live=live_opts, **log_args)
             else:
-                recorder = BackgroundMcapRecorder(mcap_path, **log_args)
+                recorder = BackgroundMcapRecorder(mcap_path, process=writer_process, **log_args)
+                writer_process = None  # adopted: the recorder ends it
             stack.enter_context(recorder)
             recorders.append(recorder)
             files.append(mcap_path)

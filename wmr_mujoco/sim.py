@@ -438,6 +438,9 @@ def _compiled_reason(code: int, row: Array, plant: Plant, options: SimOptions) -
     return plant.problem() or "MuJoCo warning"
 
 
+_SUMMARY_BLOCK = 1 << 16  # rows per block of the whole-run metrics
+
+
 def _rms(x: Array, axis: int = 0) -> Array:
     return np.sqrt(np.mean(np.square(x), axis=axis)) if len(x) else np.full(x.shape[1:], np.nan)
 
@@ -461,13 +464,28 @@ def summarize(result: SimResult) -> dict[str, Any]:
         if not (result.diverged or result.interrupted)
         else (float(t[-1]) + result.options.control_dt if n else 0.0)
     )
-    last = t >= t_end - 10.0 - 1e-9
-    pos_err = np.hypot(*(result.pose[:, :2] - result.q_r[:, :2]).T) if n else np.empty(0)
-    head_err = wrap_angle(result.q_r[:, 2] - result.pose[:, 2])
-    vel_err = result.v_star - result.v
-    dhat_err = result.tau_d - result.tau_d_hat
-    tau = result.tau
-    chatter = np.mean(np.abs(np.diff(tau, axis=0)), axis=0) if n > 1 else np.full(2, np.nan)
+    # The last 10 s as a slice (t increases), so that their metrics cost no full-length mask.
+    last = slice(int(np.searchsorted(t, t_end - 10.0 - 1e-9, side="left")), n)
+    pose, q_r, tau = result.pose, result.q_r, result.tau
+
+    def position_error(a: int, b: int) -> Array:
+        return np.hypot(*(pose[a:b, :2] - q_r[a:b, :2]).T)
+
+    # Whole-run metrics a block of rows at a time: a long run's summary then needs no
+    # temporaries the size of the run, only the arrays the result keeps.
+    pos_sq = 0.0
+    vel_sq: Any = 0.0
+    chatter_sum: Any = 0.0
+    for a in range(0, n, _SUMMARY_BLOCK):
+        b = min(a + _SUMMARY_BLOCK, n)
+        pos_sq += float(np.sum(np.square(position_error(a, b))))
+        vel_sq = vel_sq + np.sum(np.square(result.v_star[a:b] - result.v[a:b]), axis=0)
+        chatter_sum = chatter_sum + np.sum(np.abs(np.diff(tau[max(a - 1, 0) : b], axis=0)), axis=0)
+    chatter: Array = chatter_sum / (n - 1) if n > 1 else np.full(2, np.nan)
+    vel_rms: Array = np.sqrt(vel_sq / n) if n else np.full(2, np.nan)
+    pos_err_last = position_error(last.start, n)
+    head_err = wrap_angle(q_r[last, 2] - pose[last, 2])
+    dhat_err = result.tau_d[last] - result.tau_d_hat[last]
     sim_time = n * result.options.control_dt
     summary = {
         "plant": result.plant,
@@ -475,13 +493,15 @@ def summarize(result: SimResult) -> dict[str, Any]:
         "diverged": result.diverged,
         "divergence_reason": result.divergence_reason if result.diverged else None,
         "interrupted": result.interrupted,
-        "position_error_rms_m": float(_rms(pos_err)) if n else math.nan,
-        "position_error_rms_last10s_m": float(_rms(pos_err[last])) if n else math.nan,
-        "heading_error_rms_last10s_rad": float(_rms(head_err[last])) if n else math.nan,
-        "velocity_error_rms": dict(zip(("u", "w"), _rms(vel_err).tolist(), strict=True)),
-        "tau_d_hat_error_rms_last10s_Nm": _rms(dhat_err[last]).tolist(),
+        "position_error_rms_m": math.sqrt(pos_sq / n) if n else math.nan,
+        "position_error_rms_last10s_m": float(_rms(pos_err_last)) if n else math.nan,
+        "heading_error_rms_last10s_rad": float(_rms(head_err)) if n else math.nan,
+        "velocity_error_rms": dict(zip(("u", "w"), vel_rms.tolist(), strict=True)),
+        "tau_d_hat_error_rms_last10s_Nm": _rms(dhat_err).tolist(),
         "d_hat_final_m": float(result.d_hat[-1]) if n else math.nan,
-        "torque_peak_Nm": np.max(np.abs(tau), axis=0).tolist() if n else [math.nan] * 2,
+        "torque_peak_Nm": np.maximum(tau.max(axis=0), -tau.min(axis=0)).tolist()
+        if n
+        else [math.nan] * 2,
         "chattering_index": chatter.tolist(),
         "wall_time_s": result.wall_time_s,
         "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else math.nan,

@@ -21,8 +21,8 @@ from typing import Any
 from wmr_mujoco import __version__
 from wmr_mujoco.controllers import Controller, make_controller
 from wmr_mujoco.disturbances import Constant, Disturbance, Scaled, Sum, make_disturbance
-from wmr_mujoco.reference import PathReference, make_reference
-from wmr_mujoco.scenario import Scenario
+from wmr_mujoco.reference import PathReference
+from wmr_mujoco.scenario import Scenario, reference_for
 from wmr_mujoco.sim import AnalyticPlant, MujocoPlant, Plant, Recorder, SimResult, simulate
 
 
@@ -66,9 +66,7 @@ def build(scn: Scenario, *, plant: str | None = None) -> Parts:
         the_plant = AnalyticPlant(scn.robot, scn.analytic_model, timestep=scn.sim.dt)  # type: ignore[arg-type]
     else:
         raise ValueError(f"--plant: expected mujoco or analytic, got {kind!r}")
-    reference = make_reference(
-        scn.reference.kind, d=scn.robot.d, phi0=scn.reference.phi0, **scn.reference.options
-    )
+    reference = reference_for(scn)
     return Parts(the_plant, make_controller(scn.controller), reference, build_disturbance(scn), xml)
 
 

@@ -18,6 +18,7 @@ import difflib
 import functools
 import inspect
 import math
+import threading
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
@@ -657,18 +658,37 @@ def _frozen(x: Any) -> Any:
     return x
 
 
-@functools.lru_cache(maxsize=512)
 def _reference_problem(kind: str, d: float, phi0: float | str, options: Any) -> str | None:
-    """Build the reference once so that bad path options fail during validation.
-
-    Cached: a batch validates every run's scenario up front, and most runs share their
-    reference (building one integrates its heading ODE, tens of milliseconds).
-    """
+    """Build the reference (:func:`reference_for`'s cache) so that bad path options fail
+    during validation; the message, or ``None``."""
     try:
-        ref_mod.make_reference(kind, d=d, phi0=phi0, **dict(options))
+        _cached_reference(kind, d, phi0, options, threading.get_ident())
     except (ValueError, TypeError) as exc:
         return str(exc)
     return None
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_reference(
+    kind: str, d: float, phi0: float | str, options: Any, thread: int
+) -> ref_mod.PathReference:
+    # Per thread: a PathReference extends its heading table lazily, which two threads must
+    # not do at once. Within a thread sharing is exact: its samples do not depend on what
+    # was asked before (PathReference's docstring).
+    del thread
+    return ref_mod.make_reference(kind, d=d, phi0=phi0, **dict(options))
+
+
+def reference_for(scn: Scenario) -> ref_mod.PathReference:
+    """The reference robot of ``scn``, built once per process (and thread) for equal specs.
+
+    A batch validates every run up front and its runs mostly share the reference;
+    building one integrates its heading ODE (about 0.1 s for the paper's sinusoid).
+    """
+    ref = scn.reference
+    return _cached_reference(
+        ref.kind, scn.robot.d, ref.phi0, _frozen(ref.options), threading.get_ident()
+    )
 
 
 def _plain(x: Any) -> Any:

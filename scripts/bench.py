@@ -14,8 +14,9 @@ Prints a table and (with --json) a JSON file of:
       three times that (the writer process's start and the log's close cancel); (c60) the
       whole-run figure of (c) for a 60 s run (the paper's duration);
   (d) the same on the analytic plant;
-  (e) batch throughput (robot-steps/s over all cores, local pool) against native
-      ``mujoco.rollout`` open-loop throughput on the same model with the same thread count;
+  (e) batch throughput (robot-steps/s over all cores, local pool, ``--batch-runs`` runs)
+      against native ``mujoco.rollout`` open-loop throughput on the same model with the
+      same thread count;
   (e2) the same batch on the lockstep engine (wmr_mujoco.lockstep, setup included), against
       the same native figure and against native rollout of as many robots as it runs;
   (f) peak memory of a 60 s run against a 600 s run (simulated time), logging on.
@@ -215,8 +216,11 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--quick", action="store_true", help="fewer reps and shorter runs")
     ap.add_argument("--no-memory", action="store_true", help="skip (f)")
+    ap.add_argument("--batch-runs", type=int, default=64, help="runs of the batch (e)")
     args = ap.parse_args()
     reps, duration = (3, 5.0) if args.quick else (args.reps, args.duration)
+    if args.quick:
+        args.batch_runs = min(args.batch_runs, 8)
     cores = os.cpu_count() or 1
     n = round(duration * 1000)
 
@@ -237,9 +241,11 @@ def main() -> None:
         reps, lambda: closed_loop(duration, plant="mujoco", log=True, compiled=False)
     )
     d, d_all = median_of(reps, lambda: closed_loop(duration, plant="analytic", log=False))
-    runs = max(2 * cores, 4)
+    runs = args.batch_runs  # a sweep's size: the workers' start is paid once per batch
     e, e_all = median_of(max(1, reps // 2), lambda: batch_throughput(runs, duration, cores))
-    native, native_all = median_of(max(1, reps // 2), lambda: native_rollout(runs * 4, n, cores))
+    native, native_all = median_of(
+        max(1, reps // 2), lambda: native_rollout(4 * cores * 4, n, cores)
+    )
     ls_runs = 256
     e2, e2_all = median_of(max(1, reps // 2), lambda: lockstep_throughput(ls_runs, duration, cores))
     native_b, native_b_all = median_of(max(1, reps // 2), lambda: native_rollout(ls_runs, n, cores))
@@ -265,6 +271,7 @@ def main() -> None:
         "native_rollout_open_loop": native,
         f"native_rollout_open_loop_{ls_runs}_robots": native_b,
         "threads": cores,
+        "batch_runs": runs,
         "lockstep_runs": ls_runs,
         "samples": {"batch": e_all, "lockstep": e2_all, "native": native_all,
                     "native_lockstep_size": native_b_all},
@@ -295,7 +302,11 @@ def main() -> None:
         ("(b0) closed loop, plain Python loop", f"{b0 * 1e6:8.2f} us/step", f"{b0 / a:.2f}"),
         ("(c0) the same with the full log", f"{c0 * 1e6:8.2f} us/step", f"{c0 / a:.2f}"),
         ("(d) closed loop, analytic plant", f"{d * 1e6:8.2f} us/step", f"{d / a:.2f}"),
-        (f"(e) batch, local pool, {cores} workers", f"{e:8.0f} steps/s", f"{e / native:.2f}"),
+        (
+            f"(e) batch, local pool, {cores} workers, {runs} runs",
+            f"{e:8.0f} steps/s",
+            f"{e / native:.2f}",
+        ),
         (f"(e2) batch, lockstep, {ls_runs} runs", f"{e2:8.0f} steps/s", f"{e2 / native_best:.2f}"),
         (f"    native rollout, {cores} threads", f"{native:8.0f} steps/s", "1.00"),
         (f"    native rollout, {ls_runs} robots", f"{native_b:8.0f} steps/s", "1.00"),

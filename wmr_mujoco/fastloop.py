@@ -194,6 +194,11 @@ def _kernel() -> Any:
     return _KERNEL
 
 
+def load() -> None:
+    """Import numba and load (or compile) the compiled loop now rather than at the first run."""
+    _kernel()
+
+
 def unsupported(
     plant: Any, controller: Any, options: Any, on_step: Callable[[int], None] | None
 ) -> str | None:

@@ -183,3 +183,17 @@ def test_wmr_recover_rebuilds_a_cut_log(logged_run: Path, tmp_path: Path):
     bad = wmr("recover", str(garbage), "-o", str(tmp_path / "g.mcap"))
     assert bad.returncode == 2 and "not an MCAP file" in bad.stderr
     assert not (tmp_path / "g.mcap").exists()
+
+
+def test_wmr_run_plain_loop_gives_the_same_summary(tmp_path: Path):
+    """--plain-loop runs the Python step loop; the summary's numbers are the compiled loop's."""
+    args = ["run", "paper-disturbance", "--set", "sim.duration=1", "--no-plots"]
+    fast = wmr(*args, "--out", str(tmp_path / "fast"))
+    plain = wmr(*args, "--out", str(tmp_path / "plain"), "--plain-loop")
+    assert fast.returncode == plain.returncode == 0, fast.stderr + plain.stderr
+    a = json.loads((tmp_path / "fast" / "summary.json").read_text())
+    b = json.loads((tmp_path / "plain" / "summary.json").read_text())
+    timing = {"wall_time_s", "real_time_factor"}
+    assert {k: v for k, v in a.items() if k not in timing} == {
+        k: v for k, v in b.items() if k not in timing
+    }

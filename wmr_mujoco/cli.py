@@ -48,6 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live", action="store_true", help="stream to Foxglove over WebSocket")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     p.add_argument("--force", action="store_true", help="allow writing into a non-empty --out")
+    p.add_argument(
+        "--plain-loop",
+        action="store_true",
+        help="step in plain Python instead of the compiled loop (the same numbers, ~4x slower)",
+    )
 
     p = sub.add_parser("batch", help="sweep scenario keys (grid or Monte-Carlo)")
     p.add_argument("scenario")
@@ -179,6 +184,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         live=args.live,
         progress=None,
         scenario_text=text,
+        compiled=False if args.plain_loop else None,
     )
     print_summary(outcome.summary)
     print(f"outputs in {out}/")

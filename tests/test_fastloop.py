@@ -138,3 +138,20 @@ def test_compiled_reference_samples_are_sample_tuples(kind, d, options):
     plain = np.array([ref.sample_tuple(k * dt) for k in range(n)])
     np.testing.assert_array_equal(out, plain)
     np.testing.assert_array_equal(fast, plain)
+
+
+def test_a_mujoco_warning_stops_both_loops_at_the_same_step(tmp_path: Path):
+    # 1e12 N m on the wheels from t = 0.5 s: MuJoCo flags the acceleration (and resets).
+    path = tmp_path / "warn.toml"
+    path.write_text(
+        '[reference]\nkind = "sinusoid"\n'
+        '[[disturbance.terms]]\nkind = "step"\nvalue = [1e12, -1e12]\nstart = 0.5\n'
+        "[sim]\nduration = 1.0\nmax_torque = 1e30\nmax_position_error = 1e30\n"
+    )
+    scn = scenario.load(str(path))
+    plain = runner.run(scn, compiled=False).result
+    fast = runner.run(scn, compiled=True).result
+    assert plain.divergence_reason == fast.divergence_reason
+    assert (fast.divergence_reason or "").startswith("MuJoCo warning: mjWARN_BADQACC")
+    assert len(fast) == len(plain) == 501
+    np.testing.assert_array_equal(rows(fast), rows(plain))

@@ -1,7 +1,8 @@
 """Lockstep batch engine: many MuJoCo robots advanced together, controllers vectorised.
 
-The plain runner (:func:`wmr_mujoco.sim.simulate`) steps one robot at a time and pays
-Python's per-call cost on every 2-vector of every step. Here ``B`` runs of a batch that
+The plain Python step loop of :func:`wmr_mujoco.sim.simulate` pays Python's per-call cost
+on every 2-vector of every step (the runner's compiled loop, :mod:`wmr_mujoco.fastloop`,
+avoids it one robot at a time, and a process pool runs several). Here ``B`` runs of a batch that
 share the physics step, the control period and the duration are advanced together: every
 control period
 

@@ -77,12 +77,35 @@ def test_position_bound_message_matches():
     assert fast.divergence_reason == plain.divergence_reason and len(fast) == len(plain)
 
 
+ANALYTIC_CASES = {
+    "paper-uncertain": ("paper-uncertain", []),
+    "smc_boundary, filtered": (
+        "paper-disturbance",
+        ["controller.type=smc_boundary", "controller.torque.realisation=filtered"],
+    ),
+    "figure-eight, sensor noise": ("figure-eight", ["sim.sensor.velocity_noise=[0.01, 0.02]"]),
+    "control period of 2 physics steps": ("circle", ["sim.control_dt=0.002"]),
+    "naive realisation (diverges)": ("paper-disturbance", ["controller.torque.realisation=naive"]),
+}
+
+
+@pytest.mark.parametrize("case", list(ANALYTIC_CASES))
+def test_compiled_loop_on_the_analytic_plant_gives_the_plain_loops_numbers(case):
+    name, sets = ANALYTIC_CASES[case]
+    scn = scenario.load(name, ["sim.duration=3", *sets])
+    plain = runner.run(scn, plant="analytic", compiled=False).result
+    fast = runner.run(scn, plant="analytic", compiled=True).result
+    assert len(fast) == len(plain) > 0
+    assert (fast.diverged, fast.divergence_reason) == (plain.diverged, plain.divergence_reason)
+    np.testing.assert_allclose(rows(fast), rows(plain), rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize(
     ("sets", "plant", "why"),
     [
         (["sim.sensor.delay=0.002"], "mujoco", "sim.sensor.delay"),
         (["controller.type=computed_torque"], "mujoco", "computed_torque"),
-        ([], "analytic", "MuJoCo plant"),
+        (["sim.sensor.delay=0.002"], "analytic", "sim.sensor.delay"),
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_on_the_plain_loop(sets, plant, why):

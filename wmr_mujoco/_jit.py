@@ -107,7 +107,7 @@ def register_all() -> None:
     from numba.extending import register_jitable
 
     # Import the modules that define laws, so that every law is marked before registering.
-    from wmr_mujoco import dynamics, kinematic, robot, torque  # noqa: F401
+    from wmr_mujoco import dynamics, kinematic, reference, robot, sim, torque  # noqa: F401
 
     for fn in _JITABLE:
         register_jitable(fn)
@@ -123,6 +123,8 @@ _COMPILED_SOURCES = (
     "robot.py",
     "fastloop.py",
     "_jsonblock.py",
+    "reference.py",
+    "sim.py",
 )
 
 

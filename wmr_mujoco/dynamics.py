@@ -250,6 +250,56 @@ def model_e1_transpose(coef: Coefficients, s1: float, s2: float) -> tuple[float,
     return (a + bb) / r, (a - bb) / r
 
 
+@jitable
+def model_derivative(
+    coef: Coefficients, d: float, phi: float, u: float, w: float, tau_r: float, tau_l: float
+) -> tuple[float, float, float, float, float]:
+    """``x' = (x', y', phi', u', w')`` of one robot: eq. 1 (Pc at offset ``d``) and eq. 2."""
+    c, s = math.cos(phi), math.sin(phi)
+    du, dw = model_acceleration(coef, u, w, tau_r, tau_l)
+    return u * c - d * w * s, u * s + d * w * c, w, du, dw
+
+
+@jitable
+def analytic_step(
+    coef: Coefficients,
+    d: float,
+    h: float,
+    x0: tuple[float, float, float, float, float],
+    wheel: tuple[float, float],
+    tau_r: float,
+    tau_l: float,
+) -> tuple[tuple[float, float, float, float, float], tuple[float, float]]:
+    """The analytic plant one step of ``h`` s later: classic RK4 on :func:`model_derivative`,
+    total torques held; the wheel angles (display only) advanced by rolling without slip."""
+    k1 = model_derivative(coef, d, x0[2], x0[3], x0[4], tau_r, tau_l)
+    x1 = (
+        x0[0] + 0.5 * h * k1[0], x0[1] + 0.5 * h * k1[1], x0[2] + 0.5 * h * k1[2],
+        x0[3] + 0.5 * h * k1[3], x0[4] + 0.5 * h * k1[4],
+    )  # fmt: skip
+    k2 = model_derivative(coef, d, x1[2], x1[3], x1[4], tau_r, tau_l)
+    x2 = (
+        x0[0] + 0.5 * h * k2[0], x0[1] + 0.5 * h * k2[1], x0[2] + 0.5 * h * k2[2],
+        x0[3] + 0.5 * h * k2[3], x0[4] + 0.5 * h * k2[4],
+    )  # fmt: skip
+    k3 = model_derivative(coef, d, x2[2], x2[3], x2[4], tau_r, tau_l)
+    x3 = (
+        x0[0] + h * k3[0], x0[1] + h * k3[1], x0[2] + h * k3[2],
+        x0[3] + h * k3[3], x0[4] + h * k3[4],
+    )  # fmt: skip
+    k4 = model_derivative(coef, d, x3[2], x3[3], x3[4], tau_r, tau_l)
+    x = (
+        x0[0] + h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+        x0[1] + h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+        x0[2] + h / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]),
+        x0[3] + h / 6.0 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]),
+        x0[4] + h / 6.0 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]),
+    )
+    u, w = 0.5 * (x0[3] + x[3]), 0.5 * (x0[4] + x[4])
+    b, r = coef[3], coef[4]
+    return x, (wheel[0] + h * (u + b * w) / r, wheel[1] + h * (u - b * w) / r)
+
+
 class ScalarModel:
     """Eq. 2 for one robot on plain floats: the per-step path of controllers and plants.
 
@@ -316,10 +366,7 @@ class ScalarModel:
         self, phi: float, u: float, w: float, tau_r: float, tau_l: float
     ) -> tuple[float, float, float, float, float]:
         """``x' = (x', y', phi', u', w')``: eq. 1 (scalar form of :func:`kinematics`) and eq. 2."""
-        d = self.d
-        c, s = math.cos(phi), math.sin(phi)
-        du, dw = self.acceleration(u, w, tau_r, tau_l)
-        return u * c - d * w * s, u * s + d * w * c, w, du, dw
+        return model_derivative(self.coefficients(), self.d, phi, u, w, tau_r, tau_l)
 
     def e1(self, tau_r: float, tau_l: float) -> tuple[float, float]:
         """``E1 tau = M^{-1} B tau`` of eq. 3 (m/s^2, rad/s^2)."""

@@ -1,23 +1,26 @@
-"""The step loop of :func:`wmr_mujoco.sim.simulate`, compiled, for the MuJoCo plant.
+"""The step loop of :func:`wmr_mujoco.sim.simulate`, compiled (numba).
 
 The plain loop pays Python's per-call overhead on every law of every control step, several
 times the cost of the physics step itself. Here the loop runs in chunks of control steps
-inside one numba-compiled function: it reads ``qpos``/``qvel`` (:func:`~wmr_mujoco.robot.
-measure_data`), runs the two loops (:func:`~wmr_mujoco.kinematic.velocity_command`,
-:func:`~wmr_mujoco.torque.sliding_mode_step`, :func:`~wmr_mujoco.kinematic.d_hat_step`), writes
-``ctrl`` and ``qfrc_applied`` (:func:`~wmr_mujoco.robot.apply_data`) and calls MuJoCo's C
-``mj_step`` directly, writing each step's row of signals. These are the same functions the
-plain loop calls (:mod:`wmr_mujoco._jit`), so the numbers are the same (``tests/
-test_fastloop.py`` compares them). Between chunks, Python samples the reference and
-``tau_d`` for the next chunk, hands the rows to the recorders and updates the progress bar;
-Ctrl-C is taken there, a chunk (:data:`CHUNK` steps) being a few milliseconds.
+inside one numba-compiled function: it reads the plant (MuJoCo's ``qpos``/``qvel`` through
+:func:`~wmr_mujoco.robot.measure_data`, or the analytic plant's state through
+:func:`~wmr_mujoco.sim.analytic_measure`), samples the reference, runs the two loops
+(:func:`~wmr_mujoco.kinematic.velocity_command`, :func:`~wmr_mujoco.torque.sliding_mode_step`,
+:func:`~wmr_mujoco.kinematic.d_hat_step`) and advances the plant (``ctrl`` and
+``qfrc_applied`` through :func:`~wmr_mujoco.robot.apply_data` and MuJoCo's C ``mj_step``
+called directly, or :func:`~wmr_mujoco.dynamics.analytic_step`), writing each step's row of
+signals. These are the same functions the plain loop calls (:mod:`wmr_mujoco._jit`), so
+the numbers are the same, bit for bit here (``tests/test_fastloop.py`` compares them).
+Between chunks, Python evaluates ``tau_d`` for the next chunk, hands the rows to the
+recorders and updates the progress bar; Ctrl-C is taken there, a chunk (:data:`CHUNK`
+steps) being a few milliseconds.
 
-The compiled loop covers the MuJoCo plant with the built-in sliding-mode controllers
-(``asmc``, ``smc``, ``smc_boundary``, every realisation), any reference and disturbance,
-and sensor noise; :func:`unsupported` names what it does not cover (a sensor delay, a
-plugin or computed-torque controller, the analytic plant, an ``on_step`` hook), and the
-runner then takes the plain loop. numba compiles the loop on first use and caches it on
-disk (:func:`wmr_mujoco._jit.numba_cache_dir`).
+The compiled loop covers both plants with the built-in sliding-mode controllers (``asmc``,
+``smc``, ``smc_boundary``, every realisation), any reference and disturbance, and sensor
+noise; :func:`unsupported` names what it does not cover (a sensor delay, a plugin or
+computed-torque controller, an ``on_step`` hook), and the runner then takes the plain loop.
+numba compiles the loop on first use and caches it on disk
+(:func:`wmr_mujoco._jit.numba_cache_dir`).
 """
 
 from __future__ import annotations
@@ -97,8 +100,10 @@ def _kernel() -> Any:
     import numba
 
     _jit.register_all()
+    from wmr_mujoco.dynamics import analytic_step
     from wmr_mujoco.kinematic import d_hat_step, velocity_command
     from wmr_mujoco.robot import apply_data, measure_data, wheel_data
+    from wmr_mujoco.sim import analytic_measure
     from wmr_mujoco.torque import sliding_mode_step
 
     numba.config.CACHE_DIR = _jit.numba_cache_dir()  # type: ignore[attr-defined]
@@ -129,15 +134,26 @@ def _kernel() -> Any:
         out: Array,
         max_err: float,
         max_tau: float,
+        analytic: bool,
+        plant_coef: Any,
+        dt: float,
+        ax: Any,
+        awheel: Any,
     ) -> Any:
+        # ``analytic``: the analytic plant (state ``ax``, wheel angles ``awheel``, model
+        # ``plant_coef``) instead of MuJoCo's arrays; both branches are the plain loop's.
         k1, k2, law = kin
+        b, r = plant_coef[3], plant_coef[4]
         noisy = noise.shape[0] > 0
         code = 0
         k = 0
         while k < n:
             t = (k0 + k) * control_dt
-            x, y, phi, u, w, slip = measure_data(qpos, qvel, idx, d, phi)
-            war, wal, wsr, wsl = wheel_data(qpos, qvel, idx)
+            if analytic:
+                x, y, phi, u, w, slip, war, wal, wsr, wsl = analytic_measure(ax, awheel, b, r)
+            else:
+                x, y, phi, u, w, slip = measure_data(qpos, qvel, idx, d, phi)
+                war, wal, wsr, wsl = wheel_data(qpos, qvel, idx)
             if noisy:
                 pose_m = (x + noise[k, 0], y + noise[k, 1], phi + noise[k, 2])
                 v_m = (u + noise[k, 3], w + noise[k, 4])
@@ -173,6 +189,12 @@ def _kernel() -> Any:
                 code = 2
             elif max(abs(tau_r), abs(tau_l)) > max_tau:
                 code = 3
+            elif analytic:
+                for i in range(substeps):
+                    ax, awheel = analytic_step(
+                        plant_coef, d, dt, ax, awheel,
+                        tau_r + tau_d[j + i, 0], tau_l + tau_d[j + i, 1],
+                    )  # fmt: skip
             else:
                 for i in range(substeps):
                     apply_data(ctrl, qfrc, idx, tau_r, tau_l, tau_d[j + i, 0], tau_d[j + i, 1])
@@ -182,7 +204,7 @@ def _kernel() -> Any:
                         code = 4
             if code != 0:
                 break
-        return k, code, phi, d_hat, torque_state
+        return k, code, phi, d_hat, torque_state, ax, awheel
 
     from wmr_mujoco.reference import reference_block
 
@@ -192,6 +214,19 @@ def _kernel() -> Any:
         numba.njit(cache=True, nogil=True)(reference_block),
     )
     return _KERNEL
+
+
+COMPILED_CONTROLLERS = ("asmc", "smc", "smc_boundary")
+"""The controller types (``controller.type``) the compiled loop runs."""
+
+
+def likely(scn: Any, compiled: bool | None) -> bool:
+    """Whether a run of scenario ``scn`` will take the compiled loop (to load it early)."""
+    return (
+        compiled is not False
+        and scn.controller.type in COMPILED_CONTROLLERS
+        and not scn.sim.sensor.delay > 0
+    )
 
 
 def load() -> None:
@@ -205,11 +240,11 @@ def unsupported(
     """Why the compiled loop cannot run this configuration, or ``None`` if it can."""
     from wmr_mujoco.controllers import TwoLoopController
     from wmr_mujoco.kinematic import AdaptiveKinematicController
-    from wmr_mujoco.sim import MujocoPlant
+    from wmr_mujoco.sim import AnalyticPlant, MujocoPlant
     from wmr_mujoco.torque import SlidingModeTorqueController
 
-    if not isinstance(plant, MujocoPlant):
-        return "the compiled loop drives the MuJoCo plant only"
+    if type(plant) not in (MujocoPlant, AnalyticPlant):
+        return f"the compiled loop drives the MuJoCo and analytic plants, not {plant!r}"
     if on_step is not None:
         return "an on_step hook runs in Python every step"
     if options.sensor.delay > 0:
@@ -237,9 +272,24 @@ class CompiledLoop:
         options: Any,
         rng: np.random.Generator,
     ) -> None:
+        from wmr_mujoco.sim import AnalyticPlant
+
         self.kernel, self.mj_step, self.reference_kernel = _kernel()
-        self.robot = plant.robot
-        self.arrays = self.robot.kernel_arrays()
+        self.plant = plant
+        self.robot: Any = None
+        self.analytic = isinstance(plant, AnalyticPlant)
+        if self.analytic:
+            # MuJoCo's arrays are not used: stand-ins of the same types (one compiled loop).
+            stand_in = np.zeros((1, 2), np.int32)[:, 0]
+            self.arrays = (0, 0, np.zeros(7), np.zeros(6), np.zeros(2), np.zeros(2), stand_in,
+                           np.zeros(8, np.int64))  # fmt: skip
+            self.plant_coef = plant.model.coefficients()
+            self.d = float(plant.params.d)
+        else:
+            self.robot = plant.robot
+            self.arrays = self.robot.kernel_arrays()
+            self.plant_coef = (1.0, 1.0, 0.0, 1.0, 1.0)  # not used
+            self.d = self.robot.d
         self.controller = controller
         self.kin = controller.kinematic
         self.torque = controller.torque
@@ -278,11 +328,17 @@ class CompiledLoop:
         else:
             noise = np.empty((0, 5))
         kin, torque = self.kin, self.torque
-        done, code, phi, d_hat, state = self.kernel(
+        if self.analytic:
+            ax, awheel = tuple(float(v) for v in self.plant.x), tuple(self.plant.wheel)
+            heading = 0.0
+        else:
+            ax, awheel = (0.0,) * 5, (0.0, 0.0)
+            heading = self.robot.heading
+        done, code, phi, d_hat, state, ax, awheel = self.kernel(
             self.mj_step,
             *self.arrays,
-            self.robot.d,
-            self.robot.heading,
+            self.d,
+            heading,
             k0,
             n,
             sub,
@@ -297,8 +353,16 @@ class CompiledLoop:
             out,
             float(self.options.max_position_error),
             float(self.options.max_torque),
+            self.analytic,
+            self.plant_coef,
+            float(self.dt),
+            ax,
+            awheel,
         )
-        self.robot.heading = phi
+        if self.analytic:
+            self.plant.x, self.plant.wheel = list(ax), list(awheel)
+        else:
+            self.robot.heading = phi
         kin.d_hat = d_hat
         torque.state = state
         return int(done), int(code)

@@ -165,7 +165,7 @@ def run(
         # The writer's interpreter starts while the model and the reference are built.
         writer_process = start_writer_process()
     try:
-        if kind == "mujoco" and compiled is not False and fastloop.available() is None:
+        if fastloop.likely(scn, compiled) and fastloop.available() is None:
             fastloop.load()  # numba and the cached loop: a few tenths of a second, meanwhile
         parts = build(scn, plant=kind)
     except BaseException:

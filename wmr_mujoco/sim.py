@@ -26,9 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wmr_mujoco import fastloop
+from wmr_mujoco._jit import jitable
 from wmr_mujoco.controllers import Controller
 from wmr_mujoco.disturbances import Disturbance
-from wmr_mujoco.dynamics import ScalarModel
+from wmr_mujoco.dynamics import ScalarModel, analytic_step
 from wmr_mujoco.kinematic import wrap_angle
 from wmr_mujoco.params import DynamicModel, RobotParams
 from wmr_mujoco.reference import Reference
@@ -79,6 +80,14 @@ class MujocoPlant:
         return "MuJoCo warning: " + ", ".join(f"{k} (x{v})" for k, v in warnings.items())
 
 
+@jitable
+def analytic_measure(x: Sequence[float], wheel: Sequence[float], b: float, r: float) -> PlantState:
+    """The analytic plant's :data:`PlantState` from its state ``x = (x, y, phi, u, w)`` and
+    wheel angles: no slip, wheel speeds ``(u +- b w) / r``."""
+    u, w = x[3], x[4]
+    return (x[0], x[1], x[2], u, w, 0.0, wheel[0], wheel[1], (u + b * w) / r, (u - b * w) / r)
+
+
 class AnalyticPlant:
     """The analytic model (eqs. 1-2) integrated with fixed-step RK4, inputs held per step."""
 
@@ -96,29 +105,19 @@ class AnalyticPlant:
         self.wheel = [0.0, 0.0]
 
     def read(self) -> PlantState:
-        x, y, phi, u, w = self.x
-        b, r = self.params.b, self.params.r
-        wr, wl = self.wheel
-        return (x, y, phi, u, w, 0.0, wr, wl, (u + b * w) / r, (u - b * w) / r)
+        return analytic_measure(self.x, self.wheel, self.params.b, self.params.r)
 
     def step(self, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
-        h = self.timestep
-        tr, tl = tau_r + tau_d_r, tau_l + tau_d_l
-        f = self.model.derivative
-        x0 = self.x
-        k1 = f(x0[2], x0[3], x0[4], tr, tl)
-        x1 = [x0[i] + 0.5 * h * k1[i] for i in range(5)]
-        k2 = f(x1[2], x1[3], x1[4], tr, tl)
-        x2 = [x0[i] + 0.5 * h * k2[i] for i in range(5)]
-        k3 = f(x2[2], x2[3], x2[4], tr, tl)
-        x3 = [x0[i] + h * k3[i] for i in range(5)]
-        k4 = f(x3[2], x3[3], x3[4], tr, tl)
-        self.x = [x0[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(5)]
-        # Wheel angles for display only: rolling without slip.
-        u, w = 0.5 * (x0[3] + self.x[3]), 0.5 * (x0[4] + self.x[4])
-        b, r = self.params.b, self.params.r
-        self.wheel[0] += h * (u + b * w) / r
-        self.wheel[1] += h * (u - b * w) / r
+        x, wheel = analytic_step(
+            self.model.coefficients(),
+            self.params.d,
+            self.timestep,
+            tuple(self.x),  # type: ignore[arg-type]
+            (self.wheel[0], self.wheel[1]),
+            tau_r + tau_d_r,
+            tau_l + tau_d_l,
+        )
+        self.x, self.wheel = list(x), list(wheel)
 
     def problem(self) -> str | None:
         return None

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import ctypes
 import glob
-import math
 import os
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -43,9 +42,6 @@ Array = NDArray[np.float64]
 
 CHUNK = 1000
 """Control steps per compiled call (bounds the latency of Ctrl-C and of the log)."""
-
-# Divergence codes of the compiled loop.
-OK, NON_FINITE, POSITION, TORQUE, WARNING = range(5)
 
 
 def _mj_step_function() -> Any:
@@ -103,7 +99,7 @@ def _kernel() -> Any:
     from wmr_mujoco.dynamics import analytic_step
     from wmr_mujoco.kinematic import d_hat_step, velocity_command
     from wmr_mujoco.robot import apply_data, measure_data, wheel_data
-    from wmr_mujoco.sim import analytic_measure
+    from wmr_mujoco.sim import WARNING, analytic_measure, divergence_code
     from wmr_mujoco.torque import sliding_mode_step
 
     numba.config.CACHE_DIR = _jit.numba_cache_dir()  # type: ignore[attr-defined]
@@ -182,14 +178,10 @@ def _kernel() -> Any:
             )  # fmt: skip
             d_hat = d_hat_step(law, d_hat, e[2], v_m[0], u_r, control_dt)
             k += 1
-            # The plain loop's checks, in its order.
-            if not math.isfinite(x + y + phi + u + w + tau_r + tau_l):
-                code = 1
-            elif math.hypot(x - x_r, y - y_r) > max_err:
-                code = 2
-            elif max(abs(tau_r), abs(tau_l)) > max_tau:
-                code = 3
-            elif analytic:
+            code = divergence_code(x, y, phi, u, w, tau_r, tau_l, x_r, y_r, max_err, max_tau)
+            if code != 0:
+                break
+            if analytic:
                 for i in range(substeps):
                     ax, awheel = analytic_step(
                         plant_coef, d, dt, ax, awheel,
@@ -201,9 +193,9 @@ def _kernel() -> Any:
                     mj_step(model_ptr, data_ptr)
                 for c in warnings:
                     if c != 0:
-                        code = 4
-            if code != 0:
-                break
+                        code = WARNING
+                if code != 0:
+                    break
         return k, code, phi, d_hat, torque_state, ax, awheel
 
     from wmr_mujoco.reference import reference_block
@@ -388,4 +380,4 @@ def _tuple_sampler(reference: Any) -> Callable[[float], Sequence[float]]:
     return sample
 
 
-__all__ = ["CHUNK", "SIGNAL_WIDTH", "CompiledLoop", "available", "unsupported"]
+__all__ = ["CHUNK", "CompiledLoop", "available", "unsupported"]

@@ -80,6 +80,51 @@ class MujocoPlant:
         return "MuJoCo warning: " + ", ".join(f"{k} (x{v})" for k, v in warnings.items())
 
 
+# Why a run stops (divergence_code); the compiled loop returns the same codes.
+OK, NON_FINITE, POSITION, TORQUE, WARNING = range(5)
+
+
+@jitable
+def divergence_code(
+    x: float,
+    y: float,
+    phi: float,
+    u: float,
+    w: float,
+    tau_r: float,
+    tau_l: float,
+    x_r: float,
+    y_r: float,
+    max_err: float,
+    max_tau: float,
+) -> int:
+    """The step's divergence check: :data:`OK`, or the first of non-finite state or torque,
+    position error beyond ``max_err`` (m), torque beyond ``max_tau`` (N m)."""
+    # A sum is non-finite when any term is (NaN and inf propagate).
+    if not math.isfinite(x + y + phi + u + w + tau_r + tau_l):
+        return NON_FINITE
+    if math.hypot(x - x_r, y - y_r) > max_err:
+        return POSITION
+    if max(abs(tau_r), abs(tau_l)) > max_tau:
+        return TORQUE
+    return OK
+
+
+def divergence_reason(code: int, row: Array, plant: Plant, options: SimOptions) -> str:
+    """The message of a :func:`divergence_code` (or :data:`WARNING`) for the step ``row``."""
+    sig = StepSignals(*split_row(row))
+    if code == NON_FINITE:
+        return "non-finite state or torque"
+    if code == POSITION:
+        err = math.hypot(sig.pose[0] - sig.q_r[0], sig.pose[1] - sig.q_r[1])
+        max_err = options.max_position_error
+        return f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
+    if code == TORQUE:
+        peak = max(abs(sig.tau[0]), abs(sig.tau[1]))
+        return f"torque {peak:.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
+    return plant.problem() or "MuJoCo warning"
+
+
 @jitable
 def analytic_measure(x: Sequence[float], wheel: Sequence[float], b: float, r: float) -> PlantState:
     """The analytic plant's :data:`PlantState` from its state ``x = (x, y, phi, u, w)`` and
@@ -304,7 +349,6 @@ def simulate(
     step_recorders = [r for r in recorders if not hasattr(r, "record_row")]
     max_err = options.max_position_error
     max_tau = options.max_torque
-    isfinite = math.isfinite
     diverged = False
     reason: str | None = None
     interrupted = False
@@ -323,8 +367,8 @@ def simulate(
                     _deliver(rec, rows)
                 k += done
                 recorded = k
-                if code != fastloop.OK:
-                    reason = _compiled_reason(code, flat[k - 1], plant, options)
+                if code != OK:
+                    reason = divergence_reason(code, flat[k - 1], plant, options)
                     diverged = True
                     break
                 if bar is not None:
@@ -368,16 +412,9 @@ def simulate(
                     for rec in step_recorders:
                         rec.record(sig)
                 recorded = k + 1
-                # Divergence: non-finite values, error or torque beyond the bounds. A sum is
-                # non-finite when any term is (NaN and inf propagate).
-                if not isfinite(x + y + phi + u + w + tau_r + tau_l):
-                    reason = "non-finite state or torque"
-                elif (err := math.hypot(x - x_r, y - y_r)) > max_err:
-                    reason = (
-                        f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
-                    )
-                elif (peak := max(abs(tau_r), abs(tau_l))) > max_tau:
-                    reason = f"torque {peak:.3g} N m exceeds sim.max_torque = {max_tau} N m"
+                code = divergence_code(x, y, phi, u, w, tau_r, tau_l, x_r, y_r, max_err, max_tau)
+                if code != OK:
+                    reason = divergence_reason(code, flat[k], plant, options)
                 else:
                     plant.step(tau_r, tau_l, tau_d[0], tau_d[1])
                     for i in range(1, substeps):
@@ -420,21 +457,6 @@ def _deliver(recorder: Any, rows: Array) -> None:
     else:
         for row in rows:
             recorder.record(StepSignals(*split_row(row)))
-
-
-def _compiled_reason(code: int, row: Array, plant: Plant, options: SimOptions) -> str:
-    """The plain loop's divergence message for a code of the compiled loop."""
-    sig = StepSignals(*split_row(row))
-    if code == fastloop.NON_FINITE:
-        return "non-finite state or torque"
-    if code == fastloop.POSITION:
-        err = math.hypot(sig.pose[0] - sig.q_r[0], sig.pose[1] - sig.q_r[1])
-        max_err = options.max_position_error
-        return f"position error {err:.3g} m exceeds sim.max_position_error = {max_err} m"
-    if code == fastloop.TORQUE:
-        peak = max(abs(sig.tau[0]), abs(sig.tau[1]))
-        return f"torque {peak:.3g} N m exceeds sim.max_torque = {options.max_torque} N m"
-    return plant.problem() or "MuJoCo warning"
 
 
 _SUMMARY_BLOCK = 1 << 16  # rows per block of the whole-run metrics

@@ -208,24 +208,6 @@ def _kernel() -> Any:
     return _KERNEL
 
 
-COMPILED_CONTROLLERS = ("asmc", "smc", "smc_boundary")
-"""The controller types (``controller.type``) the compiled loop runs."""
-
-
-def likely(scn: Any, compiled: bool | None) -> bool:
-    """Whether a run of scenario ``scn`` will take the compiled loop (to load it early)."""
-    return (
-        compiled is not False
-        and scn.controller.type in COMPILED_CONTROLLERS
-        and not scn.sim.sensor.delay > 0
-    )
-
-
-def load() -> None:
-    """Import numba and load (or compile) the compiled loop now rather than at the first run."""
-    _kernel()
-
-
 def unsupported(
     plant: Any, controller: Any, options: Any, on_step: Callable[[int], None] | None
 ) -> str | None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmr_mujoco import __version__, fastloop
+from wmr_mujoco import __version__
 from wmr_mujoco.controllers import Controller, make_controller
 from wmr_mujoco.disturbances import Constant, Disturbance, Scaled, Sum, make_disturbance
 from wmr_mujoco.reference import PathReference
@@ -165,8 +165,6 @@ def run(
         # The writer's interpreter starts while the model and the reference are built.
         writer_process = start_writer_process()
     try:
-        if fastloop.likely(scn, compiled) and fastloop.available() is None:
-            fastloop.load()  # numba and the cached loop: a few tenths of a second, meanwhile
         parts = build(scn, plant=kind)
     except BaseException:
         if writer_process is not None:

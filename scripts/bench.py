@@ -13,9 +13,9 @@ Prints a table and (with --json) a JSON file of:
       the plain loop; (c') its steady-state cost per step, from runs of ``--duration`` and
       three times that (the writer process's start and the log's close cancel); (c60) the
       whole-run figure of (c) for a 60 s run (the paper's duration), and (c60f) the same
-      in a fresh process, as ``wmr run`` does it (there the writer process starts while
-      numba and the reference load; in one process, later runs find those ready and wait
-      for the writer);
+      in a fresh process, as ``wmr run`` does it (there the writer process starts while the
+      model and the reference are built; in one process, later runs find the reference
+      built and wait for the writer);
   (d) the same on the analytic plant;
   (e) batch throughput (robot-steps/s over all cores, local pool, ``--batch-runs`` runs)
       against native ``mujoco.rollout`` open-loop throughput on the same model with the

@@ -279,14 +279,8 @@ class _BatchReference:
     def sample(self, t: float) -> tuple[Any, ...]:
         """``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')``: floats if one reference, else ``(B,)``."""
         if len(self.refs) == 1:
-            s = self.refs[0].sample(t)
-            return (*s.q.tolist(), *s.v.tolist(), *s.v_dot.tolist())
-        rows = np.empty((len(self.refs), 7))
-        for i, ref in enumerate(self.refs):
-            s = ref.sample(t)
-            rows[i, :3] = s.q
-            rows[i, 3:5] = s.v
-            rows[i, 5:] = s.v_dot
+            return self.refs[0].sample_tuple(t)
+        rows = np.array([ref.sample_tuple(t) for ref in self.refs])
         return tuple(rows[self.which].T)
 
 

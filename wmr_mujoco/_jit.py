@@ -113,26 +113,12 @@ def register_all() -> None:
         register_jitable(fn)
 
 
-# Modules whose source a compiled function may inline (numba's own cache only watches the
-# file of the function it compiles).
-_COMPILED_SOURCES = (
-    "_jit.py",
-    "kinematic.py",
-    "torque.py",
-    "dynamics.py",
-    "robot.py",
-    "fastloop.py",
-    "_jsonblock.py",
-    "reference.py",
-    "sim.py",
-)
-
-
 def numba_cache_dir() -> str:
-    """numba's cache directory, named after the compiled sources and the library versions.
+    """numba's cache directory, named after the package's sources and the library versions.
 
     numba invalidates a cached function when its own file changes, not when a function it
-    inlines from another module does; the name hashes every module that may be inlined.
+    inlines from another module does; the name hashes every module of the package (a hand
+    list of the inlined ones would go stale as laws move between modules).
     ``WMR_NUMBA_CACHE`` overrides the root (default ``~/.cache/wmr-mujoco``).
     """
     import mujoco
@@ -140,9 +126,9 @@ def numba_cache_dir() -> str:
 
     h = hashlib.sha256(f"{numba.__version__} {mujoco.__version__} {np.__version__}".encode())
     here = os.path.dirname(os.path.abspath(__file__))
-    for name in _COMPILED_SOURCES:
+    for name in sorted(f for f in os.listdir(here) if f.endswith(".py")):
         with open(os.path.join(here, name), "rb") as f:
-            h.update(f.read())
+            h.update(name.encode() + b"\0" + f.read())
     root = os.environ.get("WMR_NUMBA_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "wmr-mujoco"
     )

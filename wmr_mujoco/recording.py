@@ -819,9 +819,9 @@ class _Publisher:
     def record_rows(self, rows: NDArray[np.float64], joined: bytes | None = None) -> None:
         """Log a block of control steps given as flat rows, shape ``(n, SIGNAL_WIDTH)``.
 
-        The same messages as :meth:`record` row by row, formatted a block at a time
-        (:mod:`wmr_mujoco._jsonblock`): the writer process's path. ``joined``, if given, is
-        that formatter's text of these rows, made elsewhere (the simulation process).
+        The same messages as :meth:`record` row by row, from one orjson text of the block:
+        the writer process's path. ``joined``, if given, is the messages of these rows
+        already assembled by :mod:`wmr_mujoco._jsonblock` (in the simulation process).
         """
         if self._closed:
             raise RuntimeError("record_rows() on a closed recorder")

@@ -7,7 +7,11 @@ centre of mass of the chassis, a distance ``d`` ahead of ``P0`` along the headin
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
 
 from wmr_mujoco.laws.dynamics import (
     Coefficients,
@@ -47,18 +51,18 @@ class RobotParams:
     I_m: float = 0.0025
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
+        for name in FIELDS:
+            value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"RobotParams.{f.name} must be a number, got {value!r}")
+                raise ValueError(f"RobotParams.{name} must be a number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"RobotParams.{f.name} must be finite, got {value!r}")
-            if f.name in _NON_NEGATIVE:
+                raise ValueError(f"RobotParams.{name} must be finite, got {value!r}")
+            if name in _NON_NEGATIVE:
                 if value < 0:
-                    raise ValueError(f"RobotParams.{f.name} must be >= 0, got {value!r}")
+                    raise ValueError(f"RobotParams.{name} must be >= 0, got {value!r}")
             elif value <= 0:
-                raise ValueError(f"RobotParams.{f.name} must be > 0, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
+                raise ValueError(f"RobotParams.{name} must be > 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
 
     @property
     def m(self) -> float:
@@ -79,6 +83,24 @@ class RobotParams:
         I_w = self.I_w if model == "physical_wheels" else 0.0
         return physical_coefficients(self.m, self.I, self.m_c, self.d, self.b, self.r, I_w)
 
+    @classmethod
+    def columns(cls, values: Mapping[str, Any]) -> RobotParams:
+        """Robots of a batch plan at once: each field a float or a 1-D array (one element
+        per robot), every field held as an array of their common shape; not validated
+        (every element has passed its key's own check).
+
+        Only the plausibility checks take one (``wmr_mujoco.config.plausibility``), which
+        are written for floats and arrays alike; the properties and :meth:`coefficients`
+        then hold arrays too.
+        """
+        robot = object.__new__(cls)
+        # Every field an array of the one shape, so that a vector of the robots (3, n)
+        # broadcasts against any field (n,).
+        arrays = np.broadcast_arrays(*(np.asarray(values[n], dtype=np.float64) for n in FIELDS))
+        for name, column in zip(FIELDS, arrays, strict=True):
+            object.__setattr__(robot, name, column)
+        return robot
+
     def replace(self, **changes: float) -> RobotParams:
         """A copy with some fields changed (validated again)."""
         values = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -90,6 +112,10 @@ class RobotParams:
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+FIELDS: tuple[str, ...] = tuple(f.name for f in fields(RobotParams))
+"""The names of :class:`RobotParams`'s fields, in order."""
 
 
 def check_model(model: str) -> None:

@@ -238,14 +238,17 @@ def test_a_million_run_plan_is_checked_per_distinct_value_and_joint_combination(
              parse_vary("controller.kinematic.k1=1:3:1000")]  # fmt: skip
     whole = Counted(monkeypatch, Scenario, "with_overrides")
     checks = Counted(monkeypatch, OverrideChecker, "check")
+    arrays = Counted(monkeypatch, OverrideChecker, "check_columns")
     plan = plan_runs(base, specs, samples=None, seed=0, max_runs=10**6)
     assert len(plan) == 10**6
     assert whole.calls == 0  # not one run's scenario made
     # Each distinct value once, then the 1,000 combinations of robot.m_c and robot.I_c for
-    # each check that reads both: the robot's plausibility and its physics (casters, payload).
+    # each check that reads both, the robot's plausibility and its physics (casters,
+    # payload), as arrays: one call each (one chunk), none one by one.
     both = [j.name for j in JOINT_CHECKS if j.reads("robot.m_c") and j.reads("robot.I_c")]
     assert both == ["robot", "physics"]
-    assert checks.calls == (100 + 10 + 1000) + len(both) * 100 * 10
+    assert checks.calls == 100 + 10 + 1000
+    assert arrays.calls == len(both)
     # Lazy indexing agrees with iteration (without holding a million runs): at sampled
     # indices of the first 10^5 (iterating all 10^6 takes a minute), and the last run is
     # the last value of every key.
@@ -265,6 +268,70 @@ def test_a_million_run_plan_is_checked_per_distinct_value_and_joint_combination(
     assert whole.calls == 0  # still none: a run's scenario is made when the job reads it
     assert plan[123_456].scenario.robot.m_c == plan[123_456].overrides["robot.m_c"]
     assert whole.calls == 1
+
+
+def test_robot_combinations_are_checked_as_arrays_with_the_one_by_one_verdict(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A swivel chassis exists when I_c exceeds the caster parts' yaw inertia plus a term
+    # that grows as m_c shrinks: a truly joint limit, crossed inside this grid.
+    base = analytic_base("robot.caster=swivel")
+    specs = [parse_vary("robot.I_c=0.32:0.26:40"), parse_vary("robot.m_c=5:1:40")]
+    one_by_one = OverrideChecker(base)
+    verdicts: dict[tuple[float, float], str | None] = {}
+    for i_c, m_c in itertools.product(specs[0].values, specs[1].values):  # plan order
+        try:
+            one_by_one.check({"robot.I_c": i_c, "robot.m_c": m_c})
+            verdicts[i_c, m_c] = None
+        except ScenarioError as exc:
+            verdicts[i_c, m_c] = str(exc)
+    refused = [k for k, v in verdicts.items() if v is not None]
+    assert 0 < len(refused) < len(verdicts)
+    first = list(verdicts).index(refused[0])
+    assert first > 100  # deep in the plan: many chunks of 7 before it
+    # Joint: the first refused I_c passes with the heavier chassis, and its m_c with more I_c.
+    assert verdicts[refused[0][0], specs[1].values[0]] is None
+    assert verdicts[specs[0].values[0], refused[0][1]] is None
+
+    monkeypatch.setattr(plan_mod, "COLUMN_CHUNK", 7)
+    checks = Counted(monkeypatch, OverrideChecker, "check")
+    arrays = Counted(monkeypatch, OverrideChecker, "check_columns")
+    with pytest.raises(ScenarioError) as exc:
+        plan_runs(base, specs, samples=None, seed=0)
+    i_c, m_c = refused[0]
+    assert str(exc.value) == (
+        "--vary robot.I_c=0.32:0.26:40 --vary robot.m_c=5:1:40: run "
+        f"{ {'robot.I_c': i_c, 'robot.m_c': m_c} }: {verdicts[refused[0]]}"
+    )
+    assert "robot.I_c: I_c = " in str(exc.value)  # the chassis check's words
+    # Each distinct value alone, then one combination alone: the one the arrays found.
+    assert checks.calls == 40 + 40 + 1
+    assert arrays.calls == first // 7 + 1
+
+
+def test_a_check_that_takes_one_robot_at_a_time_is_made_on_each_combination(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A payload is checked against one robot at a time (the deck and the support polygon
+    # of that robot): the physics check falls back to the combinations one by one.
+    base = analytic_base("payload.mass=5")
+    specs = [parse_vary("robot.m_c=20:40:5"), parse_vary("robot.I_c=10:20:4")]
+    checks = Counted(monkeypatch, OverrideChecker, "check")
+    plan = plan_runs(base, specs, samples=None, seed=0)
+    assert len(plan) == 20
+    assert checks.calls == 5 + 4 + 20  # own values, then physics on each of the 20
+    # ... and refuses what the whole validation refuses: with one caster, a payload behind
+    # the axle takes a light chassis's centre of mass out of the support triangle.
+    rear = analytic_base("robot.casters=1", "payload.mass=10", "payload.position=[-0.5, 0.0]")
+    rear.with_overrides({"robot.m_c": 25})
+    with pytest.raises(ScenarioError) as whole:
+        rear.with_overrides({"robot.m_c": 20})
+    assert str(whole.value).startswith("payload: with it the centre of mass")
+    with pytest.raises(ScenarioError) as exc:
+        plan_runs(rear, specs, samples=None, seed=0)
+    run = {"robot.m_c": 20.0, "robot.I_c": 10.0}
+    names = f"--vary {specs[0].text} --vary {specs[1].text}"
+    assert str(exc.value) == f"{names}: run {run}: {whole.value}"
 
 
 def test_lazy_indexing_agrees_with_iteration_for_a_grid_times_samples() -> None:
@@ -303,6 +370,18 @@ CLASHING = {
         st.sampled_from([0.3, 5.0, 30.0]) | st.floats(0.05, 60.0),
         st.sampled_from(["ball", "swivel"]),
     ),
+    # Checked as arrays (JointCheck.columns): the swivel chassis's joint limit on m_c and
+    # I_c; the printed model's I - m d^2 > 0 and the support polygon on d and b.
+    ("robot.m_c", "robot.I_c"): (
+        "paper-uncertain robot.caster=swivel",
+        st.sampled_from([0.45, 1.0, 5.0]) | st.floats(0.3, 10.0),
+        st.sampled_from([0.27, 0.3, 15.0]) | st.floats(0.2, 0.5),
+    ),
+    ("robot.d", "robot.b"): (
+        "paper-uncertain sim.analytic_model=printed controller.model=physical",
+        st.sampled_from([0.0, 0.3, 0.9, 1.5]) | st.floats(0.01, 3.0),
+        st.sampled_from([0.05, 0.3, 0.75]) | st.floats(0.03, 2.0),
+    ),
 }
 _BASES: dict[str, Scenario] = {}
 
@@ -314,7 +393,8 @@ def test_the_joint_checks_give_the_verdict_of_the_whole_validation(
 ) -> None:
     name, first, second = CLASHING[pair]
     if name not in _BASES:
-        _BASES[name] = config.load(name, ["sim.plant=analytic", "sim.duration=1.2"])
+        bundled, *sets = name.split()
+        _BASES[name] = config.load(bundled, ["sim.plant=analytic", "sim.duration=1.2", *sets])
     base = _BASES[name]
     values = [data.draw(st.lists(s, min_size=1, max_size=3, unique=True)) for s in (first, second)]
     specs = [VarySpec(f"{k}={','.join(map(str, vs))}", k, "list", values=tuple(vs))

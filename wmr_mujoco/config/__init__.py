@@ -11,6 +11,7 @@ loading, ``--set`` overrides, the :class:`Scenario` object and the bundled scena
 from __future__ import annotations
 
 from wmr_mujoco.config.limits import Limits
+from wmr_mujoco.config.plausibility import FailedAt, NotColumnwise
 from wmr_mujoco.config.scenario import (
     JOINT_CHECKS,
     JointCheck,
@@ -32,9 +33,11 @@ from wmr_mujoco.config.schema import SCHEMA, Field, ScenarioError, all_keys, key
 __all__ = [
     "JOINT_CHECKS",
     "SCHEMA",
+    "FailedAt",
     "Field",
     "JointCheck",
     "Limits",
+    "NotColumnwise",
     "OverrideChecker",
     "ReferenceSpec",
     "Scenario",

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from wmr_mujoco import model as model_mod
-from wmr_mujoco.config.plausibility import SUPPORT_MARGIN
+from wmr_mujoco.config.plausibility import SUPPORT_MARGIN, one_robot, violated
 from wmr_mujoco.config.plausibility import _inside_margin as inside_margin
 from wmr_mujoco.config.plausibility import _support_polygon as support_polygon
 from wmr_mujoco.config.schema import ScenarioError
@@ -67,6 +67,7 @@ def check_start(
 ) -> None:
     """The robot must start on the bare floor: no relief or terrain under a wheel or caster,
     no obstacle within reach of the chassis (it would start inside it)."""
+    one_robot(robot, "the start on the ground")
     x, y, phi = pose0
     c, s = math.cos(phi), math.sin(phi)
     x0, y0 = x - robot.d * c, y - robot.d * s  # P0
@@ -184,6 +185,7 @@ def payload_of(
         p["release"],
         p["friction"],
     )
+    one_robot(robot, "the payload on the deck")
     if payload.mode == "slide" and payload.release > 0.0:
         raise ScenarioError(
             "payload.release: only a fixed payload is released; a sliding one "
@@ -239,7 +241,7 @@ def check_casters(robot: RobotParams, caster: Caster, casters: int) -> None:
     triangle = [front, (0.0, robot.b), (0.0, -robot.b)]
     x_com = robot.m_c * robot.d / robot.m
     margin = inside_margin((x_com, 0.0), triangle)
-    if margin < SUPPORT_MARGIN * robot.b:
+    if violated(margin >= SUPPORT_MARGIN * robot.b):
         raise ScenarioError(
             f"robot.casters: with 1 caster the centre of mass (x = {x_com:.4g} m ahead of the "
             f"axle) must be at least {SUPPORT_MARGIN:g} b = {SUPPORT_MARGIN * robot.b:.3g} m "

@@ -15,12 +15,14 @@ import inspect
 import threading
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
+from numpy.typing import NDArray
 
 from wmr_mujoco import disturbances as dist_mod
 from wmr_mujoco import reference as ref_mod
@@ -28,6 +30,7 @@ from wmr_mujoco.config import limits as limits_mod
 from wmr_mujoco.config import plausibility
 from wmr_mujoco.config.limits import Limits
 from wmr_mujoco.config.physics import Physics, physics_of
+from wmr_mujoco.config.plausibility import NotColumnwise
 from wmr_mujoco.config.schema import (
     SCHEMA,
     ScenarioError,
@@ -49,7 +52,7 @@ from wmr_mujoco.control import (
     TorqueGains,
     available_controllers,
 )
-from wmr_mujoco.params import RobotParams
+from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.motor import MotorParams
 from wmr_mujoco.sim import SensorOptions, SimOptions, whole_multiple
 
@@ -310,8 +313,12 @@ def from_table(
 
 
 def _params(section: dict[str, Any], key: str) -> RobotParams:
+    """The robot of a table's section; a plan's robots when some of its values are arrays
+    (a joint check over the combinations of a batch, :attr:`JointCheck.columns`)."""
+    if any(isinstance(section[name], np.ndarray) for name in FIELDS):
+        return RobotParams.columns(section)
     try:
-        return RobotParams(**{f.name: section[f.name] for f in fields(RobotParams)})
+        return RobotParams(**{name: section[name] for name in FIELDS})
     except ValueError as exc:
         raise ScenarioError(f"{key}: {exc}") from None
 
@@ -431,11 +438,15 @@ class JointCheck:
         check: ``check(table, limits)`` on a table whose every value passed its own key's
             check; raises :class:`ScenarioError`. ``None``: only the whole validation
             (:func:`from_table`) covers it.
+        columns: the keys ``check`` also takes as arrays, one element per combination of
+            a batch's varied keys (the robot's numbers: the plausibility checks are written
+            for floats and arrays alike, ``wmr_mujoco.config.plausibility``).
     """
 
     name: str
     keys: tuple[str, ...]
     check: Callable[[dict[str, Any], Limits], object] | None
+    columns: frozenset[str] = frozenset()
 
     def reads(self, key: str) -> bool:
         """Whether ``key`` (a dotted key or a section) is, holds or lies in one it reads."""
@@ -447,18 +458,24 @@ class JointCheck:
 # What the periods (and so the step count and the memory) are made of.
 _SIM_KEYS = ("sim.duration", "sim.dt", "sim.control_dt", "sim.sensor.delay")
 
+# The robots' numbers, which the robot checks take as arrays.
+_ROBOT = frozenset(f"robot.{name}" for name in FIELDS)
+_NOMINAL = frozenset(f"controller.nominal.{name}" for name in FIELDS)
+
 JOINT_CHECKS: tuple[JointCheck, ...] = (
-    JointCheck("robot", ("robot", "sim.analytic_model"), lambda t, _: _checked_robot(t)),
+    JointCheck("robot", ("robot", "sim.analytic_model"), lambda t, _: _checked_robot(t), _ROBOT),
     JointCheck(
         "nominal model",
         ("controller.nominal", "controller.model"),
         lambda t, _: _checked_nominal(t),
+        _NOMINAL,
     ),
     JointCheck("controller", ("controller.type",), lambda t, _: _checked_controller_type(t)),
     JointCheck(
         "physics",
         ("robot", "ground", "contact", "payload", "motor", "sim.pose0", "sim.dt"),
         lambda t, _: _checked_physics(t),
+        _ROBOT,
     ),
     JointCheck("periods", _SIM_KEYS, lambda t, _: _checked_sim(t)),
     JointCheck(
@@ -527,6 +544,20 @@ class OverrideChecker:
                     c.check(table, self.base.limits)
                 return
         self.base.with_overrides(values)
+
+    def check_columns(self, columns: Mapping[str, NDArray[np.float64]], check: JointCheck) -> None:
+        """``check`` on many combinations at once: ``columns`` maps each key to an array of
+        its values, one element per combination, every one of which has passed its key's
+        own check (the keys among ``check.columns``).
+
+        Raises:
+            FailedAt: the index of the first combination that fails (:meth:`check` on it
+                alone gives the message).
+            NotColumnwise: ``check`` takes these values one combination at a time.
+        """
+        if check.check is None or not set(columns) <= check.columns:
+            raise NotColumnwise(check.name)
+        check.check(_with_values(self.base.table, columns), self.base.limits)
 
 
 def _with_values(table: dict[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:

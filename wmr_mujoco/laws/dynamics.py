@@ -62,11 +62,9 @@ def physical_coefficients(
     """The matrices of eq. 2 from Newton-Euler for kinematics (1): ``M = diag(m, I)``,
     ``c = m_c d``; with the wheel spin inertia ``I_w`` (0 to leave it out) adding
     ``2 I_w / r^2`` to ``m11`` and ``2 I_w b^2 / r^2`` to ``m22``."""
-    m11, m22 = m, I
-    if I_w != 0.0:
-        m11 += 2.0 * I_w / r**2
-        m22 += 2.0 * I_w * b**2 / r**2
-    return Coefficients(m11, m22, m_c * d, b, r)
+    # Without a branch, so that it takes arrays too (a batch plan's robots at once); with
+    # I_w = 0 both terms are exactly 0.0 and m11 = m, m22 = I bit for bit.
+    return Coefficients(m + 2.0 * I_w / r**2, I + 2.0 * I_w * b**2 / r**2, m_c * d, b, r)
 
 
 def acceleration(

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -149,7 +150,10 @@ def caster_mounts(params: RobotParams) -> tuple[float, float]:
     The front caster stays well ahead of Pc so the centre of mass is always inside the
     support polygon.
     """
-    return max(params.b, 1.5 * params.d), -params.b
+    front = 1.5 * params.d
+    if isinstance(front, np.ndarray):  # robots of a batch plan (RobotParams.columns)
+        return np.maximum(params.b, front), -params.b
+    return max(params.b, front), -params.b
 
 
 @dataclass(frozen=True)
@@ -159,6 +163,11 @@ class _Part:
     mass: float
     pos: NDArray[np.float64]
     diaginertia: NDArray[np.float64]
+
+
+def _vector(*components: float) -> NDArray[np.float64]:
+    """A 3-vector; of shape (3, n) when the components are arrays of n robots."""
+    return np.stack(np.broadcast_arrays(*components))
 
 
 CASTER_COUNTS = (1, 2)
@@ -183,56 +192,77 @@ def _swivel_parts(params: RobotParams, casters: int = 2) -> dict[str, tuple[_Par
         # The fork's CoM is half-way to the wheel axle; treat it as a small solid sphere.
         fork = _Part(
             m,
-            np.array([x - trail / 2, 0.0, rc - params.r]),
-            np.full(3, 0.4 * m * (rc / 2) ** 2),
+            _vector(x - trail / 2, 0.0, rc - params.r),
+            _vector(*[0.4 * m * (rc / 2) ** 2] * 3),
         )
         # Caster wheel: a thin disc of radius rc spinning about y.
         wheel = _Part(
             m,
-            np.array([x - trail, 0.0, rc - params.r]),
-            np.array([m * rc**2 / 4, m * rc**2 / 2, m * rc**2 / 4]),
+            _vector(x - trail, 0.0, rc - params.r),
+            _vector(m * rc**2 / 4, m * rc**2 / 2, m * rc**2 / 4),
         )
         parts[name] = (fork, wheel)
     return parts
 
 
-def _chassis_inertial(
-    params: RobotParams, parts: list[_Part]
-) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
-    """Mass, CoM and diaginertia of the chassis body proper, given the caster ``parts``.
+class ChassisBody(NamedTuple):
+    """The chassis body proper, without its caster parts (:func:`chassis_body`)."""
 
-    Chosen so that chassis + parts have mass ``m_c``, CoM at Pc = (d, 0, 0) and yaw inertia
+    mass: float
+    """Mass (kg): ``m_c`` less the caster parts' (positive for a chassis that exists)."""
+    com: NDArray[np.float64]
+    """Centre of mass (m, chassis frame)."""
+    izz: float
+    """Yaw inertia about its own centre of mass (kg m^2; positive for one that exists)."""
+    parts_mass: float
+    """Mass of the caster parts (kg)."""
+
+
+def chassis_body(params: RobotParams, caster: Caster, casters: int = 2) -> ChassisBody:
+    """The chassis body proper with the ``caster`` variant's parts (``casters`` of them),
+    chosen so that chassis + parts have mass ``m_c``, CoM at Pc = (d, 0, 0) and yaw inertia
     ``I_c`` about the vertical through Pc (parallel-axis theorem; parts are axis-aligned at
     qpos0 so their yaw inertia is their zz entry).
+
+    Floats, or arrays for the robots of a batch plan (``RobotParams.columns``); a mass or
+    yaw inertia that is not positive means no such chassis (:func:`chassis_inertial`
+    refuses it, and so does ``wmr_mujoco.config.plausibility``).
     """
-    pc = np.array([params.d, 0.0, 0.0])
+    parts: list[_Part] = []
+    if caster == "swivel":
+        for fork, wheel in _swivel_parts(params, casters).values():
+            parts += [fork, wheel]
+    pc = _vector(params.d, 0.0, 0.0)
     m_parts = sum(p.mass for p in parts)
     mass = params.m_c - m_parts
-    if mass <= 0:
-        raise ValueError(f"m_c = {params.m_c} kg is too small for the caster parts ({m_parts} kg)")
-    first_moment = params.m_c * pc - sum((p.mass * p.pos for p in parts), np.zeros(3))
-    com = first_moment / mass
-    yaw_parts = sum(p.diaginertia[2] + p.mass * float(np.sum((p.pos - pc)[:2] ** 2)) for p in parts)
-    izz = params.I_c - yaw_parts - mass * float(np.sum((com - pc)[:2] ** 2))
-    if izz <= 0:
-        raise ValueError(f"I_c = {params.I_c} kg m^2 is too small for the caster parts")
-    return mass, com, np.array([params.I_c, params.I_c, izz])
+    first_moment = params.m_c * pc - sum((p.mass * p.pos for p in parts), np.zeros_like(pc))
+    with np.errstate(divide="ignore", invalid="ignore"):  # no chassis: refused by the callers
+        com = first_moment / mass
+    yaw_parts = sum(
+        p.diaginertia[2] + p.mass * np.sum((p.pos - pc)[:2] ** 2, axis=0) for p in parts
+    )
+    izz = params.I_c - yaw_parts - mass * np.sum((com - pc)[:2] ** 2, axis=0)
+    return ChassisBody(mass, com, izz, m_parts)
 
 
 def chassis_inertial(
     params: RobotParams, caster: Caster, casters: int = 2
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
     """Mass (kg), CoM (m) and diagonal inertia (kg m^2) of the chassis body proper with the
-    ``caster`` variant's parts (``casters`` of them): what :func:`build_mjcf` puts in the MJCF.
+    ``caster`` variant's parts (``casters`` of them): what :func:`build_mjcf` puts in the MJCF
+    (:func:`chassis_body`).
 
     Raises:
         ValueError: ``m_c`` or ``I_c`` too small for the caster parts (no such chassis).
     """
-    parts: list[_Part] = []
-    if caster == "swivel":
-        for fork, wheel in _swivel_parts(params, casters).values():
-            parts += [fork, wheel]
-    return _chassis_inertial(params, parts)
+    body = chassis_body(params, caster, casters)
+    if body.mass <= 0:
+        raise ValueError(
+            f"m_c = {params.m_c} kg is too small for the caster parts ({body.parts_mass} kg)"
+        )
+    if body.izz <= 0:
+        raise ValueError(f"I_c = {params.I_c} kg m^2 is too small for the caster parts")
+    return body.mass, body.com, np.array([params.I_c, params.I_c, body.izz])
 
 
 def build_mjcf(

@@ -25,7 +25,9 @@ refused before a value is drawn; each distinct value of each varied key is check
 against the base scenario; the checks that read several keys together
 (:data:`wmr_mujoco.config.JOINT_CHECKS`: the robot's plausibility, the periods, the
 reference and the run's memory...) are made on the combinations of the varied keys each
-reads, and no other. The plan (:class:`Plan`) holds the distinct values, not the runs: a
+reads, and no other; the robot's checks take those of its numbers as arrays
+(:attr:`~wmr_mujoco.config.JointCheck.columns`), so that a 10^6-run mass-by-inertia sweep is
+checked in well under a second. The plan (:class:`Plan`) holds the distinct values, not the runs: a
 run (:class:`RunPlan`) is made when it is asked for, and its scenario when the job reads it,
 in the worker.
 """
@@ -46,7 +48,16 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
-from wmr_mujoco.config import JOINT_CHECKS, OverrideChecker, Scenario, ScenarioError, parse_set
+from wmr_mujoco.config import (
+    JOINT_CHECKS,
+    FailedAt,
+    JointCheck,
+    NotColumnwise,
+    OverrideChecker,
+    Scenario,
+    ScenarioError,
+    parse_set,
+)
 from wmr_mujoco.config.limits import MAX_NESTING
 
 SpecKind = Literal["grid", "list", "uniform", "normal"]
@@ -530,7 +541,7 @@ def _check_values(plan: Plan) -> None:
     check reads only its keys, so it is made on the combinations of the varied keys it
     reads (the others at their base values, which the valid base scenario passes): once per
     distinct value when it reads one varied key, on the cross product when it reads several,
-    not at all when it reads none. Varied keys that only the whole validation covers are
+    not at all when it reads none; as arrays where it takes them (:func:`_check_columns`). Varied keys that only the whole validation covers are
     validated whole on the combinations of every varied key linked to them through a joint
     check, so that no value is ever judged against a base value its runs do not have.
     """
@@ -547,7 +558,11 @@ def _check_values(plan: Plan) -> None:
     for joint in JOINT_CHECKS:
         read = tuple(s for s in plan.specs if joint.reads(s.key))
         if read and joint.check is not None and not in_whole & {s.key for s in read}:
-            _check_combinations(plan, read, functools.partial(checker.check, checks=[joint]))
+            check = functools.partial(checker.check, checks=[joint])
+            try:
+                _check_columns(plan, read, checker, joint, check)
+            except NotColumnwise:
+                _check_combinations(plan, read, check)
     for group in whole:
         _check_combinations(plan, group, plan.base.with_overrides)
 
@@ -597,9 +612,71 @@ def _check_combinations(
         try:
             check(combo)
         except ScenarioError as exc:
-            names = " ".join(f"--vary {s.text}" for s in specs)
-            what = "run" if len(specs) == len(plan.specs) else "runs with"
-            raise ScenarioError(f"{names}: {what} {combo}: {exc}") from None
+            raise _blame_combination(plan, specs, combo, exc) from None
+
+
+COLUMN_CHUNK = 1 << 16
+"""Combinations a joint check takes at once as arrays (``_check_columns``): a few MB."""
+
+
+def _check_columns(
+    plan: Plan,
+    specs: Sequence[VarySpec],
+    checker: OverrideChecker,
+    joint: JointCheck,
+    check: Callable[[dict[str, Any]], object],
+) -> None:
+    """``joint`` on every combination of the values of ``specs`` (in the order of
+    :func:`_combinations`), :data:`COLUMN_CHUNK` at a time as arrays; the first combination
+    the arrays fail is checked alone by ``check``, which gives the message (and is the
+    judge: should it pass, the search goes on after it).
+
+    Raises:
+        NotColumnwise: ``joint`` takes these keys one combination at a time.
+    """
+    if not {s.key for s in specs} <= joint.columns:
+        raise NotColumnwise(joint.name)
+    grid = [s for s in specs if not s.monte_carlo]
+    mc = [s for s in specs if s.monte_carlo]
+    shape = tuple(len(plan.values[s.key]) for s in grid)
+    samples = plan.n_samples if mc else 1
+    total = math.prod(shape) * samples
+    arrays = {s.key: np.asarray(plan.values[s.key], dtype=np.float64) for s in specs}
+
+    def indices(combination: Any) -> dict[str, Any]:
+        """Index of each spec's value in ``combination`` (an index or an array of them)."""
+        g, j = np.divmod(combination, samples)
+        grid_indices = np.unravel_index(g, shape) if grid else ()
+        return dict(zip((s.key for s in grid), grid_indices, strict=True)) | {s.key: j for s in mc}
+
+    start = 0
+    while start < total:
+        stop = min(total, start + COLUMN_CHUNK)
+        chunk = indices(np.arange(start, stop))
+        try:
+            checker.check_columns({k: arrays[k][i] for k, i in chunk.items()}, joint)
+        except FailedAt as failed:
+            at = start + failed.index
+            where = {k: int(i) for k, i in indices(at).items()}
+            combo = {s.key: plan.values[s.key][where[s.key]] for s in specs}
+            try:
+                check(combo)
+            except ScenarioError as exc:
+                if len(specs) == 1:
+                    raise _blame(specs[0], where[specs[0].key], exc) from None
+                raise _blame_combination(plan, specs, combo, exc) from None
+            start = at + 1  # the arrays' verdict is not the judge: go on after it
+            continue
+        start = stop
+
+
+def _blame_combination(
+    plan: Plan, specs: Sequence[VarySpec], combo: dict[str, Any], exc: ScenarioError
+) -> ScenarioError:
+    """``exc`` about the runs with the values ``combo`` of ``specs``."""
+    names = " ".join(f"--vary {s.text}" for s in specs)
+    what = "run" if len(specs) == len(plan.specs) else "runs with"
+    return ScenarioError(f"{names}: {what} {combo}: {exc}")
 
 
 def _combinations(plan: Plan, specs: Sequence[VarySpec]) -> Iterator[dict[str, Any]]:

@@ -379,8 +379,13 @@ CLASHING = {
     ),
     ("robot.d", "robot.b"): (
         "paper-uncertain sim.analytic_model=printed controller.model=physical",
-        st.sampled_from([0.0, 0.3, 0.9, 1.5]) | st.floats(0.01, 3.0),
+        st.sampled_from([0.0, 0.3, 0.9, 1.5]) | st.floats(0.1, 3.0),  # (small d: slow)
         st.sampled_from([0.05, 0.3, 0.75]) | st.floats(0.03, 2.0),
+    ),
+    ("controller.nominal.d", "controller.nominal.I_c"): (
+        "paper-uncertain controller.model=printed",
+        st.sampled_from([0.0, 0.3, 0.9, 1.5]) | st.floats(0.01, 3.0),
+        st.sampled_from([1.0, 15.0, 40.0]) | st.floats(0.5, 60.0),
     ),
 }
 _BASES: dict[str, Scenario] = {}

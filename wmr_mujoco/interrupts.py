@@ -8,12 +8,20 @@ replaces the handlers of :data:`HELD` with one that only notes the signal; the s
 driver looks at the note between chunks and ends the run there, cleanly. Python runs signal
 handlers in the main thread whichever thread the signal reached, so this holds with
 other threads running (the progress bar's monitor, a Dask client).
+
+The children the package forks (a batch's pool workers, the plotter) leave those signals to
+their parent: :func:`forking` around the fork, :func:`child_signals` as the child's first
+act, in the start method of :func:`mp_context`.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import multiprocessing.context
 import signal
+import sys
 import threading
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -116,3 +124,54 @@ def deferred_interrupts() -> Iterator[None]:
             signal.signal(s, handler)
     for signum in pending[:1]:
         signal.raise_signal(signum)
+
+
+# --------------------------------------------------------------------------- children
+def mp_context() -> multiprocessing.context.ForkContext | multiprocessing.context.SpawnContext:
+    """``fork`` on Linux (children inherit this process's imports and compiled code),
+    ``spawn`` elsewhere (where fork is unsafe or missing)."""
+    if sys.platform.startswith("linux"):
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
+
+
+#: Signals a forked child must not act on before it has set its own handlers.
+_CHILD_SIGNALS = frozenset(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
+@contextmanager
+def forking() -> Iterator[None]:
+    """Around a call that may fork a child of this module (:func:`child_signals` is its
+    first act).
+
+    Until then the child would act on Ctrl-C and SIGTERM with this process's handlers (a
+    traceback of a KeyboardInterrupt), so the signals are blocked meanwhile: the child
+    inherits the blocked mask, this process receives anything pending on exit. And
+    Python >= 3.12 warns when a process with several OS threads forks: ours are the idle
+    pools of native libraries (OpenBLAS), which handle fork themselves; no Python thread
+    of ours runs then.
+    """
+    block = hasattr(signal, "pthread_sigmask")
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _CHILD_SIGNALS) if block else None
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", r".*multi-threaded.*fork", DeprecationWarning)
+            yield
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def child_signals() -> None:
+    """In a child (pool worker, plotter): Ctrl-C and a closed terminal are the main
+    process's business (it stops its children); SIGTERM ends the child at once (a forked
+    child would otherwise inherit the CLI's handler, which turns it into a
+    KeyboardInterrupt). Then the signals :func:`forking` blocked are let through."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _CHILD_SIGNALS)

@@ -87,3 +87,51 @@ def test_the_handler_imports_what_each_command_imports() -> None:
         wanted -= {"wmr_mujoco.outputs"}  # imported by the handler itself
         missing = wanted - set(commands.IMPORTS[name])
         assert not missing, f"wmr {name}: IMPORTS lacks {sorted(missing)}"
+
+
+_EARLY_PROBE = """
+import sys
+from wmr_mujoco.cli import commands, handler
+
+HEAVY = ("mujoco", "matplotlib", "numba", "wmr_mujoco.sweep", "wmr_mujoco.config")
+import wmr_mujoco.plotter  # what the real start_plotter imports: light
+print("plotter module:", sorted(m for m in HEAVY if m in sys.modules))
+seen = {}
+
+class Started:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        seen["ended"] = True
+
+def start(args):
+    seen["heavy"] = sorted(m for m in HEAVY if m in sys.modules)
+    return Started()
+
+def command(args):
+    seen["handed"] = type(args.early).__name__
+    seen["heavy_then"] = "mujoco" in sys.modules and "wmr_mujoco.sweep" in sys.modules
+    return 0
+
+commands.EARLY["batch"] = start
+commands.COMMANDS["batch"] = command
+code = handler.main(["batch", "paper-uncertain", "--vary", "robot.m_c=20,40"])
+print("early:", seen["heavy"], seen["handed"], seen["heavy_then"], seen.get("ended"), code)
+"""
+
+
+def test_batch_starts_its_plotter_before_the_commands_imports() -> None:
+    """``wmr batch`` forks its plotter (``EARLY``) before MuJoCo and the package load, so
+    that matplotlib loads in it on the other core meanwhile; the plotter's module itself
+    imports none of them; the command gets it as ``args.early``, and it is ended after."""
+    import subprocess
+    import sys
+
+    from wmr_mujoco.cli import commands
+
+    assert commands.EARLY["batch"] is commands.start_plotter
+    out = subprocess.run(
+        [sys.executable, "-c", _EARLY_PROBE], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    assert out == ["plotter module: []", "early: [] Started True True 0"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -353,7 +354,15 @@ def cmd_batch(args: argparse.Namespace) -> int:
     )
     # One process at a time in a batch folder: run_batch's store holds it (and removes a
     # folder it made for a batch that never started).
-    return run_batch(options).exit_code
+    return run_batch(options, plotter=args.early).exit_code
+
+
+def start_plotter(args: argparse.Namespace) -> AbstractContextManager[Any]:
+    """``wmr batch``'s plotter, forked before the command's imports: matplotlib loads in
+    it on the other core while MuJoCo and the package load here (about a second each)."""
+    from wmr_mujoco.plotter import Plotter
+
+    return Plotter()
 
 
 def in_held_folder(folder: Path, work: Callable[[], int]) -> int:
@@ -478,6 +487,12 @@ COMMANDS = {
     "scenarios": cmd_scenarios,
     "stress": cmd_stress,
 }
+
+EARLY: dict[str, Callable[[argparse.Namespace], AbstractContextManager[Any]]] = {
+    "batch": start_plotter,
+}
+"""What a command starts before the handler imports its modules: the handler enters it,
+hands it to the command as ``args.early`` (None for the others) and leaves it after."""
 
 IMPORTS: dict[str, tuple[str, ...]] = {
     "run": (

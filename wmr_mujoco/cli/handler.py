@@ -26,9 +26,10 @@ import sys
 import tempfile
 import traceback
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from typing import Any
 
-from wmr_mujoco.cli.commands import COMMANDS, IMPORTS
+from wmr_mujoco.cli.commands import COMMANDS, EARLY, IMPORTS
 from wmr_mujoco.cli.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
@@ -181,10 +182,14 @@ def _main(argv: list[str], on_stop: Callable[[int, Any], None]) -> int:
         # handler returns; inside a pybind11 module's initialisation (MuJoCo's bindings)
         # it becomes "ImportError: initialization failed". Held, it is delivered right
         # after the imports, as a KeyboardInterrupt that ends here with exit code 130.
-        with deferred_interrupts():
-            for module in ("mujoco", *IMPORTS[args.command]):
-                importlib.import_module(module)
-        return COMMANDS[args.command](args)
+        # What the command starts early (a helper process) starts before them, light.
+        with ExitStack() as early:
+            with deferred_interrupts():
+                start = EARLY.get(args.command)
+                args.early = early.enter_context(start(args)) if start is not None else None
+                for module in ("mujoco", *IMPORTS[args.command]):
+                    importlib.import_module(module)
+            return COMMANDS[args.command](args)
     except KeyboardInterrupt:
         print(f"{prefix}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -41,6 +41,7 @@ from typing import Any, Literal
 from wmr_mujoco.config import Scenario, ScenarioError, load
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.outputs import default_out_dir, prepare_dir
+from wmr_mujoco.plotter import Plotter
 from wmr_mujoco.sweep.executors import (
     Job,
     SchedulerLostError,
@@ -58,7 +59,7 @@ from wmr_mujoco.sweep.plan import (
     parse_vary,
     plan_runs,
 )
-from wmr_mujoco.sweep.report import Plotter, write_outputs
+from wmr_mujoco.sweep.report import write_outputs
 from wmr_mujoco.sweep.store import ResultStore, RunResult
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -168,11 +169,15 @@ def choose_executor(todo: Sequence[RunPlan], workers: int) -> Literal["inline", 
     return "inline"
 
 
-def run_batch(options: BatchOptions, *, job: Job = run_job) -> BatchOutcome:
+def run_batch(
+    options: BatchOptions, *, job: Job = run_job, plotter: Plotter | None = None
+) -> BatchOutcome:
     """Plan, validate and run the batch of ``options``; write its outputs.
 
     ``job`` runs one plan (:func:`~wmr_mujoco.sweep.executors.run_job`, which calls
     :func:`wmr_mujoco.runner.run`); it is a parameter so that tests can inject faults.
+    ``plotter``: a :class:`~wmr_mujoco.plotter.Plotter` the caller started earlier (and
+    ends); without one the batch starts its own.
     Raises :class:`ScenarioError` for bad input before anything is created, and
     :class:`~wmr_mujoco.outputs.OutputError` for a folder that cannot be written or that
     another batch holds; a folder made for the batch is removed again then.
@@ -191,7 +196,10 @@ def run_batch(options: BatchOptions, *, job: Job = run_job) -> BatchOutcome:
     with ExitStack() as stack:
         # matplotlib loads in a helper process while the rest goes on. It is forked, so it
         # starts before any thread of ours exists (the Dask client has some).
-        plotter = stack.enter_context(Plotter()) if options.plots else None
+        if not options.plots:
+            plotter = None
+        elif plotter is None:
+            plotter = stack.enter_context(Plotter())
         client = stack.enter_context(connect(options.scheduler)) if options.scheduler else None
         out, created = _prepare_out(options, base)
         try:

@@ -20,27 +20,23 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import multiprocessing
-import multiprocessing.context
 import os
 import shutil
 import signal
 import socket
 import struct
-import sys
 import threading
 import time
-import warnings
 from collections import Counter, deque
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco import runner
 from wmr_mujoco.config import Scenario, ScenarioError
+from wmr_mujoco.interrupts import child_signals, forking, mp_context
 from wmr_mujoco.sweep.plan import RunPlan
 from wmr_mujoco.sweep.store import JobStatus, RunResult, error_result
 
@@ -136,56 +132,6 @@ def execute_inline(
 
 
 # --------------------------------------------------------------------------- local pool
-def mp_context() -> multiprocessing.context.ForkContext | multiprocessing.context.SpawnContext:
-    """``fork`` on Linux (children inherit this process's imports and compiled code),
-    ``spawn`` elsewhere (where fork is unsafe or missing)."""
-    if sys.platform.startswith("linux"):
-        return multiprocessing.get_context("fork")
-    return multiprocessing.get_context("spawn")
-
-
-#: Signals a forked child must not act on before it has set its own handlers.
-_CHILD_SIGNALS = frozenset(
-    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
-)
-
-
-@contextmanager
-def forking() -> Iterator[None]:
-    """Around a call that may fork a child of this module (:func:`child_signals` is its
-    first act).
-
-    Until then the child would act on Ctrl-C and SIGTERM with this process's handlers (a
-    traceback of a KeyboardInterrupt), so the signals are blocked meanwhile: the child
-    inherits the blocked mask, this process receives anything pending on exit. And
-    Python >= 3.12 warns when a process with several OS threads forks: ours are the idle
-    pools of native libraries (OpenBLAS), which handle fork themselves; no Python thread
-    of ours runs then.
-    """
-    block = hasattr(signal, "pthread_sigmask")
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _CHILD_SIGNALS) if block else None
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", r".*multi-threaded.*fork", DeprecationWarning)
-            yield
-    finally:
-        if old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def child_signals() -> None:
-    """In a child (pool worker, plotter): Ctrl-C and a closed terminal are the main
-    process's business (it stops its children); SIGTERM ends the child at once (a forked
-    child would otherwise inherit the CLI's handler, which turns it into a
-    KeyboardInterrupt). Then the signals :func:`forking` blocked are let through."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "SIGHUP"):
-        signal.signal(signal.SIGHUP, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _CHILD_SIGNALS)
-
-
 def _worker_init(main_pid: int) -> None:
     """A pool worker: :func:`child_signals`, and exit when the main process is gone
     (killed), since the worker's result would have no home."""

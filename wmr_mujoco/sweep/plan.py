@@ -541,9 +541,10 @@ def _check_values(plan: Plan) -> None:
     check reads only its keys, so it is made on the combinations of the varied keys it
     reads (the others at their base values, which the valid base scenario passes): once per
     distinct value when it reads one varied key, on the cross product when it reads several,
-    not at all when it reads none; as arrays where it takes them (:func:`_check_columns`). Varied keys that only the whole validation covers are
-    validated whole on the combinations of every varied key linked to them through a joint
-    check, so that no value is ever judged against a base value its runs do not have.
+    not at all when it reads none; as arrays where it takes them (:func:`_check_columns`).
+    Varied keys that only the whole validation covers are validated whole on the
+    combinations of every varied key linked to them through a joint check, so that no
+    value is ever judged against a base value its runs do not have.
     """
     checker = OverrideChecker(plan.base)
     whole = _whole_groups(plan, checker)

@@ -8,31 +8,23 @@
   the varied keys: heat maps when exactly two keys vary on a grid or list, line plots when
   one does, scatter plots otherwise.
 
-matplotlib is imported only to draw. A batch draws through a :class:`Plotter`: a helper
-process started with the batch, which imports matplotlib while the runs go on and then
-draws the figures on every core, so neither the import nor the drawing stands alone at
-the end of a batch.
+This module says what the figures show (:func:`figures`); :mod:`wmr_mujoco.plotter` draws
+them, through a :class:`~wmr_mujoco.plotter.Plotter`: a helper process started with the
+batch (by ``wmr batch`` before its own imports), which imports matplotlib while the runs go
+on and then draws the figures on every core, so neither the import nor the drawing stands
+alone at the end of a batch.
 """
 
 from __future__ import annotations
 
 import csv
-import io
-import math
-import os
 import statistics
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
-from multiprocessing.connection import Connection
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Literal
 
-import numpy as np
-
 from wmr_mujoco.outputs import write_json
-from wmr_mujoco.sweep.executors import child_signals, forking, mp_context
+from wmr_mujoco.plotter import FigureSpec, Plotter, Row, draw_all, finite_number
 from wmr_mujoco.sweep.plan import VarySpec
 from wmr_mujoco.sweep.store import EXECUTION_COLUMNS, METRIC_COLUMNS, STATUSES, ResultStore
 
@@ -47,7 +39,6 @@ PLOT_METRICS = (
     ("chattering_index", ("chattering_index_right", "chattering_index_left"), "N m/step"),
     ("torque_peak_Nm", ("torque_peak_Nm_right", "torque_peak_Nm_left"), "N m"),
 )
-Row = Mapping[str, Any]
 
 
 # --------------------------------------------------------------------------- CSV, summary
@@ -72,10 +63,6 @@ def export_csv(rows: Sequence[Row], varied: Sequence[str], path: Path) -> Path:
     return path
 
 
-def _numeric(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def summarize_batch(
     rows: Sequence[Row], varied: Sequence[str], definition: Mapping[str, Any], total: int
 ) -> dict[str, Any]:
@@ -86,7 +73,7 @@ def summarize_batch(
     ok = [r for r in rows if r["status"] == "ok"]
     metrics: dict[str, dict[str, float | int]] = {}
     for col in METRIC_COLUMNS:
-        vals = [float(r[col]) for r in ok if _numeric(r.get(col))]
+        vals = [float(r[col]) for r in ok if finite_number(r.get(col))]
         if col in ("diverged", "interrupted") or not vals:
             continue
         metrics[col] = {
@@ -97,7 +84,7 @@ def summarize_batch(
             "n": len(vals),
         }
     key = "position_error_rms_last10s_m"
-    scored = [r for r in ok if _numeric(r.get(key))]
+    scored = [r for r in ok if finite_number(r.get(key))]
     worst = max(scored, key=lambda r: r[key]) if scored else None
 
     def brief(r: Row) -> dict[str, Any]:
@@ -123,23 +110,6 @@ def summarize_batch(
 
 
 # --------------------------------------------------------------------------- figures
-@dataclass(frozen=True)
-class FigureSpec:
-    """One PNG to draw: a metric's ``columns`` (one panel per wheel) over ``keys``."""
-
-    kind: Literal["heatmap", "line", "scatter"]
-    path: Path
-    keys: tuple[str, ...]
-    name: str
-    columns: tuple[str, ...]
-    unit: str
-    rows: tuple[Row, ...]
-
-    @property
-    def label(self) -> str:
-        return f"{self.name} ({self.unit})"
-
-
 def figures(rows: Sequence[Row], specs: Sequence[VarySpec], out: Path) -> list[FigureSpec]:
     """The figures of a batch (module docstring), one per metric of :data:`PLOT_METRICS`."""
     keys = tuple(s.key for s in specs)
@@ -156,248 +126,12 @@ def figures(rows: Sequence[Row], specs: Sequence[VarySpec], out: Path) -> list[F
     ]
 
 
-def draw(fig: FigureSpec) -> Path:
-    """Draw one figure into its PNG."""
-    from matplotlib.figure import Figure  # no pyplot: no global backend state
-
-    if fig.kind == "heatmap":
-        mpl = _heatmap(Figure, fig)
-    elif len(fig.keys) == 1:
-        mpl = _lines(Figure, fig, scatter=fig.kind == "scatter")
-    else:
-        mpl = _scatter(Figure, fig)
-    # zlib level 1: a tenth larger files than the default 6, drawn noticeably sooner.
-    mpl.savefig(fig.path, dpi=110, pil_kwargs={"compress_level": 1})
-    return fig.path
-
-
 def write_plots(
     rows: Sequence[Row], specs: Sequence[VarySpec], out: Path, *, processes: int = 1
 ) -> list[Path]:
     """Draw the batch's figures into ``out`` (created), on up to ``processes`` forked
-    processes (one figure each at a time); the PNGs' paths in :data:`PLOT_METRICS` order."""
-    out.mkdir(parents=True, exist_ok=True)
-    todo = figures(rows, specs, out)
-    processes = min(processes, len(todo))
-    if processes <= 1 or mp_context().get_start_method() != "fork":
-        return [draw(f) for f in todo]
-    with forking(), ProcessPoolExecutor(processes, mp_context=mp_context()) as pool:
-        return list(pool.map(draw, todo))
-
-
-def _axis(values: Sequence[Any]) -> tuple[list[Any], bool]:
-    """Distinct values in first-seen order (sorted if numeric) and whether numeric."""
-    distinct = list(dict.fromkeys(values))
-    numeric = all(_numeric(v) for v in distinct)
-    return (sorted(distinct) if numeric else distinct), numeric
-
-
-def _fmt(v: Any) -> str:
-    """A cell annotation: 4 significant digits."""
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
-def _tick(v: Any) -> str:
-    """An axis tick: the varied value as typed, up to 6 significant digits (25.625)."""
-    return f"{v:.6g}" if isinstance(v, float) else str(v)
-
-
-def _value(r: Row, col: str) -> float:
-    v: Any = r.get(col)
-    return float(v) if r["status"] == "ok" and _numeric(v) else math.nan
-
-
-def _side(col: str) -> str | None:
-    side = col.rsplit("_", 1)[-1]
-    return side if side in ("right", "left") else None
-
-
-def _heatmap(Figure: Any, fig: FigureSpec) -> Any:
-    kx, ky = fig.keys
-    rows = fig.rows
-    xs, _ = _axis([r[kx] for r in rows])
-    ys, _ = _axis([r[ky] for r in rows])
-    panels = len(fig.columns)
-    mpl = Figure(figsize=(4.2 + 3.8 * panels, 4.6))
-    # The outer texts are the varied values (x rotated by 45 degrees, about 0.08 in a
-    # character at 10 pt) and the colorbars' numbers: margins from their lengths.
-    x_chars = max(len(_tick(x)) for x in xs)
-    y_chars = max(len(_tick(y)) for y in ys)
-    left = 0.45 + 0.085 * y_chars
-    _margins(mpl, left=left, bottom=0.5 + 0.06 * x_chars, right=0.25, top=0.6)
-    # Between panels, the next panel's y ticks and label; the colorbar keeps its own room.
-    gap = left + 0.3
-    width = (mpl.get_size_inches()[0] - left - 0.25 - (panels - 1) * gap) / panels
-    mpl.subplots_adjust(wspace=gap / width)
-    axes = mpl.subplots(1, panels, squeeze=False)[0]
-    cells = {(r[kx], r[ky]): r for r in rows}
-    for ax, col in zip(axes, fig.columns, strict=True):
-        grid = np.full((len(ys), len(xs)), np.nan)
-        for i, y in enumerate(ys):
-            for j, x in enumerate(xs):
-                if (x, y) in cells:
-                    grid[i, j] = _value(cells[(x, y)], col)
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-        finite = grid[np.isfinite(grid)]
-        mid = float(np.mean([finite.min(), finite.max()])) if finite.size else 0.0
-        for i, y in enumerate(ys):
-            for j, x in enumerate(xs):
-                r = cells.get((x, y))
-                v = grid[i, j]
-                text = _fmt(float(v)) if np.isfinite(v) else (r["status"] if r else "-")
-                # Light cells and empty ones (an error run, a missing point) get black.
-                color = "white" if np.isfinite(v) and v <= mid else "black"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7, color=color)
-        ax.set_xticks(range(len(xs)), [_tick(x) for x in xs], rotation=45)
-        ax.set_yticks(range(len(ys)), [_tick(y) for y in ys])
-        ax.set_xlabel(kx)
-        ax.set_ylabel(ky)
-        if (side := _side(col)) is not None:
-            ax.set_title(f"{side} wheel", fontsize=9)
-        mpl.colorbar(im, ax=ax, label=fig.label)
-    mpl.suptitle(f"{fig.name} over {kx} x {ky} (ok runs)")
-    return mpl
-
-
-def _positions(values: Sequence[Any]) -> tuple[list[float], list[Any] | None]:
-    """x positions of values: themselves if numeric, else category indices (with labels)."""
-    order, numeric = _axis(values)
-    if numeric:
-        return [float(v) for v in values], None
-    index = {v: i for i, v in enumerate(order)}
-    return [float(index[v]) for v in values], order
-
-
-def _margins(mpl: Any, *, left: float, bottom: float, right: float, top: float) -> None:
-    """Fixed margins in inches, for figures whose outer texts are known in advance (axis
-    labels, tick labels of at most a few characters): drawing them costs about half what
-    the constrained layout costs, which measures every text first."""
-    w, h = mpl.get_size_inches()
-    mpl.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h)
-
-
-def _lines(Figure: Any, fig: FigureSpec, *, scatter: bool) -> Any:
-    (key,) = fig.keys
-    mpl = Figure(figsize=(6.4, 4.2))
-    _margins(mpl, left=0.95, bottom=0.6, right=0.5, top=0.4)
-    ax = mpl.subplots()
-    xs, cats = _positions([r[key] for r in fig.rows])
-    order = np.argsort(xs, kind="stable")
-    for col in fig.columns:
-        ys = [_value(r, col) for r in fig.rows]
-        if scatter:
-            ax.scatter(xs, ys, s=14, label=_side(col))
-        else:
-            ax.plot(np.asarray(xs)[order], np.asarray(ys)[order], marker="o", label=_side(col))
-    if cats is not None:
-        ax.set_xticks(range(len(cats)), [_tick(c) for c in cats])
-    ax.set_xlabel(key)
-    ax.set_ylabel(fig.label)
-    ax.grid(alpha=0.3)
-    if len(fig.columns) > 1:
-        ax.legend(title="wheel")
-    ax.set_title(f"{fig.name} over {key} (ok runs)")
-    return mpl
-
-
-def _scatter(Figure: Any, fig: FigureSpec) -> Any:
-    mpl = Figure(figsize=(3.6 * len(fig.keys) + 1.0, 4.0))
-    _margins(mpl, left=0.95, bottom=0.6, right=0.2, top=0.45)
-    mpl.subplots_adjust(wspace=0.06)
-    axes = mpl.subplots(1, len(fig.keys), squeeze=False, sharey=True)[0]
-    for ax, key in zip(axes, fig.keys, strict=True):
-        xs, cats = _positions([r[key] for r in fig.rows])
-        for col in fig.columns:
-            ax.scatter(xs, [_value(r, col) for r in fig.rows], s=12, label=_side(col))
-        if cats is not None:
-            ax.set_xticks(range(len(cats)), [_tick(c) for c in cats])
-        ax.set_xlabel(key)
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel(fig.label)
-    if len(fig.columns) > 1:
-        axes[0].legend(title="wheel")
-    mpl.suptitle(f"{fig.name} (ok runs)")
-    return mpl
-
-
-# --------------------------------------------------------------------------- the plotter
-def _load_matplotlib() -> None:
-    """Import matplotlib's figure and Agg canvas and draw a first, throwaway figure with
-    text, which loads the font cache: what the first real figure would otherwise pay."""
-    from matplotlib.figure import Figure
-
-    warm = Figure(figsize=(1, 1))
-    warm.subplots().set_title("0.1")
-    warm.savefig(io.BytesIO(), format="png", dpi=20)
-
-
-def _plotter_main(conn: Connection, parent_end: Connection) -> None:
-    """The plotter process: load matplotlib, then serve one request. It ends when the
-    main process closes its end of the pipe (or dies): ``parent_end`` is closed here so
-    that only the main process holds it."""
-    parent_end.close()
-    child_signals()  # the main process closes the plotter, Ctrl-C or not
-    _load_matplotlib()
-    try:
-        rows, specs, out, processes = conn.recv()
-    except (EOFError, OSError):  # the batch ended without plots
-        return
-    try:
-        reply: tuple[str, Any] = ("ok", write_plots(rows, specs, out, processes=processes))
-    except Exception as exc:  # sent back, raised in the main process
-        reply = ("error", f"{type(exc).__name__}: {exc}")
-    conn.send(reply)
-
-
-class Plotter:
-    """A helper process that loads matplotlib at once and draws a batch's figures later.
-
-    Start it when the batch starts (a context manager; leaving it ends the process).
-    :meth:`write_plots` hands it the rows and waits; if the process is gone, the figures
-    are drawn in this process instead.
-    """
-
-    def __init__(self) -> None:
-        ctx = mp_context()
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(
-            target=_plotter_main, args=(child, self._conn), name="wmr-batch-plots"
-        )
-        with forking():
-            self._proc.start()
-        child.close()
-        self._asked = False
-
-    def write_plots(self, rows: Sequence[Row], specs: Sequence[VarySpec], out: Path) -> list[Path]:
-        """:func:`write_plots` in the plotter, on every core."""
-        processes = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
-        self._asked = True
-        try:
-            self._conn.send((list(rows), list(specs), out, processes))
-            status, payload = self._conn.recv()
-        except (EOFError, OSError):  # the plotter died: draw here
-            return write_plots(rows, specs, out)
-        if status != "ok":
-            raise RuntimeError(f"drawing the batch's figures: {payload}")
-        return list(payload)
-
-    def close(self) -> None:
-        """End the process: at once if it was never asked to draw (it may still be
-        loading matplotlib), else when it has answered."""
-        self._conn.close()
-        if self._asked:
-            self._proc.join(timeout=5)
-        if self._proc.is_alive():
-            self._proc.kill()
-            self._proc.join()
-
-    def __enter__(self) -> Plotter:
-        return self
-
-    def __exit__(
-        self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
+    processes; the PNGs' paths in :data:`PLOT_METRICS` order."""
+    return draw_all(figures(rows, specs, out), processes=processes)
 
 
 def write_outputs(
@@ -417,6 +151,6 @@ def write_outputs(
     write_json(out / "summary.json", summary)
     files.append(out / "summary.json")
     if plots and summary["complete"] and rows:
-        draw_all = plotter.write_plots if plotter is not None else write_plots
-        files.extend(draw_all(rows, specs, out / "plots"))
+        todo = figures(rows, specs, out / "plots")
+        files.extend(plotter.draw_all(todo) if plotter is not None else draw_all(todo))
     return summary, files

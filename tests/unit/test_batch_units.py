@@ -334,6 +334,26 @@ def test_a_check_that_takes_one_robot_at_a_time_is_made_on_each_combination(
     assert str(exc.value) == f"{names}: run {run}: {whole.value}"
 
 
+def test_resume_leaves_out_recorded_runs_by_index_and_checks_their_ids(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    specs = [parse_vary("robot.m_c=20:40:1000"), parse_vary("controller.kinematic.k1=1:3:1000")]
+    plan = plan_runs(analytic_base(), specs, samples=None, seed=0, max_runs=10**6)
+    recorded = {i: plan[i].run_id for i in (0, 1, 500_000, 10**6 - 1)}
+    named = Counted(monkeypatch, plan_mod, "run_id")
+    todo = plan.without(recorded)
+    # Without naming the million runs: only the recorded ones' ids are compared.
+    assert named.calls == len(recorded)
+    assert len(todo) == 10**6 - 4
+    at = (0, 499_997, 499_998, len(todo) - 1)
+    assert [todo[i].index for i in at] == [2, 499_999, 500_001, 10**6 - 2]
+    # A store whose run there is another run, or a run past the plan: not this batch's.
+    with pytest.raises(ScenarioError, match=r"run 1 of the store is not run 1 of this batch"):
+        plan.without({**recorded, 1: plan[2].run_id})
+    with pytest.raises(ScenarioError, match=r"\(0123456789ab recorded, no such run planned\)"):
+        plan.without({10**6: "0123456789ab"})
+
+
 def test_lazy_indexing_agrees_with_iteration_for_a_grid_times_samples() -> None:
     specs = [parse_vary("robot.I_c=10,20,30"), parse_vary("robot.m_c=uniform(20,40)"),
              parse_vary("controller.kinematic.k1=1:3:4")]  # fmt: skip

@@ -60,7 +60,7 @@ from wmr_mujoco.sweep.plan import (
     plan_runs,
 )
 from wmr_mujoco.sweep.report import write_outputs
-from wmr_mujoco.sweep.store import ResultStore, RunResult
+from wmr_mujoco.sweep.store import ResultStore, RunResult, StoreError
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
@@ -277,8 +277,11 @@ def _execute(
     plotter: Plotter | None,
     job: Job,
 ) -> BatchOutcome:
-    done = store.run_ids()
-    todo = plans.without(done)
+    done = store.recorded()
+    try:
+        todo = plans.without(done)
+    except ScenarioError as exc:
+        raise StoreError(f"--resume: {out / 'results.sqlite'}: {exc}; use a new --out") from None
     executor = (
         "dask"
         if client is not None

@@ -42,7 +42,7 @@ import math
 import re
 import tomllib
 from array import array
-from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, overload
 
@@ -459,17 +459,32 @@ class Plan(Sequence[RunPlan]):
                 yield self._run(index, {s.key: chosen[s.key] for s in self.specs})
                 index += 1
 
-    def run_ids(self) -> Iterator[str]:
-        """The run ids in order (what :meth:`without` compares), without making the runs."""
-        for p in self:
-            yield p.run_id
+    def without(self, recorded: Mapping[int, str]) -> Sequence[RunPlan]:
+        """The runs not recorded yet, in order; the plan itself when there are none to
+        leave out. ``recorded`` maps the plan index of each run a store holds to its run id:
+        the store of a batch of this plan's definition (``--resume`` compares them), so a
+        run is left out by its index, without naming every run of the plan.
 
-    def without(self, run_ids: Collection[str]) -> Sequence[RunPlan]:
-        """The runs whose id is not in ``run_ids`` (those a store holds already), in order;
-        the plan itself when there are none to leave out."""
-        if not run_ids:
+        Raises:
+            ScenarioError: a recorded index is outside the plan, or a recorded id is not
+                the id of the plan's run there (checked on up to :data:`ID_CHECKS` of them,
+                spread over the plan): the store is not of this plan.
+        """
+        if not recorded:
             return self
-        keep = array("q", (i for i, rid in enumerate(self.run_ids()) if rid not in run_ids))
+        n = len(self)
+        wrong = sorted(i for i in recorded if not 0 <= i < n)
+        if not wrong:
+            indices = sorted(recorded)
+            checked = {*indices[:: max(1, len(indices) // ID_CHECKS)], indices[-1]}
+            wrong = [i for i in sorted(checked) if run_id(self.overrides(i)) != recorded[i]]
+        if wrong:
+            i = wrong[0]
+            raise ScenarioError(
+                f"run {i} of the store is not run {i} of this batch ({recorded[i]} recorded, "
+                f"{'no such run' if not 0 <= i < n else run_id(self.overrides(i))} planned)"
+            )
+        keep = array("q", (i for i in range(n) if i not in recorded))
         return _Subset(self, keep)
 
     def _identity(self) -> tuple[Any, ...]:
@@ -615,6 +630,9 @@ def _check_combinations(
         except ScenarioError as exc:
             raise _blame_combination(plan, specs, combo, exc) from None
 
+
+ID_CHECKS = 64
+"""Recorded runs whose id :meth:`Plan.without` compares with the plan's (``--resume``)."""
 
 COLUMN_CHUNK = 1 << 16
 """Combinations a joint check takes at once as arrays (``_check_columns``): a few MB."""

@@ -364,6 +364,10 @@ class ResultStore:
         """The ids of every recorded run."""
         return {r[0] for r in self._conn.execute("SELECT run_id FROM runs")}
 
+    def recorded(self) -> dict[int, str]:
+        """``{plan index: run id}`` of every recorded run."""
+        return {int(i): str(rid) for i, rid in self._conn.execute("SELECT idx, run_id FROM runs")}
+
     def record(self, plan: RunPlan, result: RunResult, attempts: int) -> dict[str, Any]:
         """Insert one finished run (one transaction) and return the row as stored."""
         if result.status not in STATUSES:

@@ -454,6 +454,21 @@ def test_cross_key_refusals_name_their_keys() -> None:
         assert "\n" not in str(info.value)
 
 
+def test_the_chassis_check_counts_the_casters_the_robot_has() -> None:
+    # Two swivel casters' forks and wheels weigh 0.4 kg, one's 0.2 kg: a 0.3 kg chassis
+    # exists with one caster (and its centre of mass well ahead of the axle).
+    sets = ["robot.caster=swivel", "robot.m_c=0.3", "robot.d=0.5"]
+    with pytest.raises(config.ScenarioError) as info:
+        config.load("paper-nominal", sets)
+    assert str(info.value).startswith(
+        "robot.m_c: m_c = 0.3 kg is too small for the caster parts (0.4 kg)"
+    )
+    one = config.load("paper-nominal", [*sets, "robot.casters=1"])
+    model = runner.build(one).plant.model  # and the builder builds it
+    chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+    assert model.body_mass[chassis] == pytest.approx(0.3 - 0.2, abs=1e-12)
+
+
 def test_every_effect_is_off_by_default() -> None:
     scn = config.load("paper-disturbance")
     ph = scn.physics

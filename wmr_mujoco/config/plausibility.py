@@ -147,17 +147,20 @@ def _inside_margin(point: tuple[float, float], polygon: list[tuple[float, float]
     return margin
 
 
-def check_robot(params: RobotParams, *, caster: Caster, key: str = "robot") -> None:
-    """Refuse a plant the MJCF builder would build into nonsense (or fail to build).
+def check_robot(
+    params: RobotParams, *, caster: Caster, casters: int = 2, key: str = "robot"
+) -> None:
+    """Refuse a plant the MJCF builder would build into nonsense (or fail to build), with
+    ``casters`` casters of the ``caster`` variant.
 
     Raises:
         ScenarioError: naming the key and the limit.
     """
     check_ranges(params, key)
-    body = model_mod.chassis_body(params, caster)
+    body = model_mod.chassis_body(params, caster, casters)
     if violated((body.mass > 0) & (body.izz > 0)):
         try:  # the builder's own words (one robot here)
-            model_mod.chassis_inertial(params, caster)
+            model_mod.chassis_inertial(params, caster, casters)
         except ValueError as exc:
             which = "m_c" if "m_c" in str(exc) else "I_c"
             raise ScenarioError(f"{key}.{which}: {exc} of robot.caster = {caster!r}") from None

@@ -330,7 +330,8 @@ def _params(section: dict[str, Any], key: str) -> RobotParams:
 def _checked_robot(table: dict[str, Any]) -> RobotParams:
     """The plant, a physical robot whose dynamic model in use is well-posed."""
     robot = _params(table["robot"], "robot")
-    plausibility.check_robot(robot, caster=table["robot"]["caster"])
+    section = table["robot"]
+    plausibility.check_robot(robot, caster=section["caster"], casters=section["casters"])
     plausibility.check_model(robot, table["sim"]["analytic_model"], "sim.analytic_model")
     return robot
 

@@ -123,6 +123,58 @@ def test_monte_carlo_samples_come_from_default_rng_of_the_batch_seed() -> None:
     assert all(a.overrides != b.overrides for a, b in zip(plans, other, strict=True))
 
 
+def test_a_million_samples_are_checked_by_their_ends_and_as_arrays(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    specs = [parse_vary("robot.m_c=uniform(20,40)"), parse_vary("robot.I_c=normal(15,2)")]
+    checks = Counted(monkeypatch, OverrideChecker, "check")
+    plan = plan_runs(analytic_base(), specs, samples=10**6, seed=3, max_runs=10**6)
+    assert len(plan) == 10**6
+    # Each key's own check (a range) on its smallest and largest sample only; the robot's
+    # checks on the 10^6 pairs as arrays.
+    assert checks.calls == 2 + 2
+    # A sample out of the range: the first one in sample order is named, not the smallest.
+    rng = np.random.default_rng(3)
+    draws = rng.uniform(-1, 40, 1000)
+    first = int(np.flatnonzero(draws <= 0)[0])
+    assert draws[first] != draws.min()
+    with pytest.raises(ScenarioError) as exc:
+        plan_runs(analytic_base(), [parse_vary("robot.m_c=uniform(-1,40)")], samples=1000, seed=3)
+    assert str(exc.value) == (
+        f"--vary robot.m_c=uniform(-1,40): sample {first}: robot.m_c: must be > 0, got "
+        f"{float(draws[first])!r}"
+    )
+
+
+def test_two_samples_are_the_same_case_when_every_key_is_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    real = plan_mod._spec_values
+    sign_only = [False]
+
+    def repeated(spec: VarySpec, samples: int | None, rng: np.random.Generator) -> list[Any]:
+        values = real(spec, samples, rng)
+        values[950] = values[3]
+        if sign_only[0]:  # I_c's samples 3 and 950 differ in the sign of zero only
+            if spec.key == "robot.I_c":
+                values[3], values[950] = -0.0, 0.0
+        else:
+            values[900] = values[5]  # on both keys: sample 900 repeats sample 5
+        return values
+
+    monkeypatch.setattr(plan_mod, "_spec_values", repeated)
+    specs = [parse_vary("robot.m_c=uniform(20,40)"), parse_vary("robot.I_c=normal(15,2)")]
+    with pytest.raises(ScenarioError) as exc:
+        plan_runs(analytic_base(), specs, samples=1000, seed=1)
+    assert "samples 5 and 900 are the same case" in str(exc.value)  # the first that repeats
+    # -0.0 and 0.0 are two run ids, so not one case: the plan goes on to refuse -0.0 itself.
+    assert plan_mod.run_id({"robot.I_c": -0.0}) != plan_mod.run_id({"robot.I_c": 0.0})
+    sign_only[0] = True
+    with pytest.raises(ScenarioError) as exc:
+        plan_runs(analytic_base(), specs, samples=1000, seed=1)
+    assert str(exc.value).endswith("sample 3: robot.I_c: must be > 0, got -0.0")
+
+
 def test_grid_times_monte_carlo_reuses_the_same_samples() -> None:
     specs = [parse_vary("controller.type=asmc,smc"), parse_vary("robot.m_c=uniform(20,40)")]
     plans = plan_runs(analytic_base(), specs, samples=3, seed=0)

@@ -33,6 +33,7 @@ from wmr_mujoco.config.physics import Physics, physics_of
 from wmr_mujoco.config.plausibility import NotColumnwise
 from wmr_mujoco.config.schema import (
     SCHEMA,
+    Interval,
     ScenarioError,
     check_depth,
     choice,
@@ -510,6 +511,12 @@ class OverrideChecker:
     def has_own_check(self, key: str) -> bool:
         """Whether ``key`` has a checker of its own (``check({key: v}, ())`` makes only it)."""
         return key in self._fields
+
+    def checks_an_interval(self, key: str) -> bool:
+        """Whether ``key``'s own check is a number's range (:class:`~.schema.Interval`):
+        values between two it passes pass too."""
+        spec = self._fields.get(key)
+        return spec is not None and isinstance(spec.check, Interval)
 
     def needs_whole(self, key: str) -> bool:
         """Whether :meth:`check` takes the whole validation for ``key``: it has no checker

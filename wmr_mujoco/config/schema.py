@@ -85,10 +85,18 @@ def is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def number(
-    lo: float | None = None, *, lo_open: bool = False, hi: float | None = None
-) -> Callable[[str, Any], float]:
-    def check(key: str, v: Any) -> float:
+@dataclass(frozen=True)
+class Interval:
+    """The check of a number: finite, at least ``lo`` (above it when ``lo_open``), at most
+    ``hi``. What lies between two numbers it passes, it passes: a batch checks only the
+    smallest and the largest of a Monte-Carlo spec's samples."""
+
+    lo: float | None = None
+    lo_open: bool = False
+    hi: float | None = None
+
+    def __call__(self, key: str, v: Any) -> float:
+        lo, hi = self.lo, self.hi
         if not is_number(v):
             raise ScenarioError(f"{key}: expected a number, got {show(v)}")
         try:
@@ -97,13 +105,16 @@ def number(
             raise ScenarioError(f"{key}: expected a finite number, got {show(v)}") from None
         if not math.isfinite(v):
             raise ScenarioError(f"{key}: expected a finite number, got {v!r}")
-        if lo is not None and (v <= lo if lo_open else v < lo):
-            raise ScenarioError(f"{key}: must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+        if lo is not None and (v <= lo if self.lo_open else v < lo):
+            raise ScenarioError(f"{key}: must be {'>' if self.lo_open else '>='} {lo:g}, got {v!r}")
         if hi is not None and v > hi:
             raise ScenarioError(f"{key}: must be <= {hi:g}, got {v!r}")
         return v
 
-    return check
+
+def number(lo: float | None = None, *, lo_open: bool = False, hi: float | None = None) -> Interval:
+    """The check of a number in a range (:class:`Interval`)."""
+    return Interval(lo, lo_open, hi)
 
 
 def integer(lo: int | None = None, *, hi: int | None = None) -> Callable[[str, Any], int]:

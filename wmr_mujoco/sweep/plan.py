@@ -381,8 +381,10 @@ def plan_runs(
     _check_specs(specs, samples, seed)
     check_size(specs, samples, max_runs)
     rng = np.random.default_rng(seed)
-    values = {
-        s.key: [_canonical_value(base, s.key, v) for v in _spec_values(s, samples, rng)]
+    values = {  # (Monte-Carlo samples are floats already)
+        s.key: _spec_values(s, samples, rng)
+        if s.monte_carlo
+        else [_canonical_value(base, s.key, v) for v in _spec_values(s, samples, rng)]
         for s in specs
     }
     plan = Plan(base, specs, values, samples=samples, seed=seed)
@@ -537,15 +539,23 @@ def _check_distinct(plan: Plan) -> None:
                     s.text, f"values {j} and {i} are the same case {v!r} (it would run twice)"
                 )
     if plan.mc:
-        seen: dict[str, int] = {}
-        for j in range(plan.n_samples):
+        # The samples are floats: equal as run ids see them when their bits are.
+        bits = np.column_stack([np.asarray(plan.values[s.key], np.float64) for s in plan.mc])
+        bits = bits.view(np.uint64)
+        order = np.lexsort(bits.T[::-1])  # stable: equal cases stay in sample order
+        ranked = bits[order]
+        starts = np.ones(len(order), dtype=bool)  # where a case begins in that order
+        starts[1:] = np.any(ranked[1:] != ranked[:-1], axis=1)
+        repeats = np.flatnonzero(~starts)
+        if repeats.size:
+            head = np.maximum.accumulate(np.where(starts, np.arange(len(order)), 0))
+            at = repeats[np.argmin(order[repeats])]  # the first sample that repeats one
+            j, k = int(order[at]), int(order[head[at]])
             case = {s.key: plan.values[s.key][j] for s in plan.mc}
-            k = seen.setdefault(canonical_json(case), j)
-            if k != j:
-                names = " ".join(f"--vary {s.text}" for s in plan.mc)
-                raise ScenarioError(
-                    f"{names}: samples {k} and {j} are the same case {case} (it would run twice)"
-                )
+            names = " ".join(f"--vary {s.text}" for s in plan.mc)
+            raise ScenarioError(
+                f"{names}: samples {k} and {j} are the same case {case} (it would run twice)"
+            )
 
 
 def _check_values(plan: Plan) -> None:
@@ -566,6 +576,8 @@ def _check_values(plan: Plan) -> None:
     in_whole = {s.key for group in whole for s in group}
     for s in plan.specs:  # each distinct value by its key's own check
         if checker.has_own_check(s.key):
+            if s.monte_carlo and checker.checks_an_interval(s.key) and _ends_pass(plan, s, checker):
+                continue  # a range: every sample between the two ends passes
             for i, v in _distinct(plan, s):
                 try:
                     checker.check({s.key: v}, ())
@@ -581,6 +593,18 @@ def _check_values(plan: Plan) -> None:
                 _check_combinations(plan, read, check)
     for group in whole:
         _check_combinations(plan, group, plan.base.with_overrides)
+
+
+def _ends_pass(plan: Plan, spec: VarySpec, checker: OverrideChecker) -> bool:
+    """Whether the smallest and the largest of a Monte-Carlo spec's samples pass its key's
+    own check (else the samples are checked in order, for the first refused one)."""
+    samples = np.asarray(plan.values[spec.key], np.float64)
+    for i in {int(np.argmin(samples)), int(np.argmax(samples))}:
+        try:
+            checker.check({spec.key: plan.values[spec.key][i]}, ())
+        except ScenarioError:
+            return False
+    return True
 
 
 def _whole_groups(plan: Plan, checker: OverrideChecker) -> list[tuple[VarySpec, ...]]:

@@ -175,6 +175,18 @@ def test_two_samples_are_the_same_case_when_every_key_is_bit_for_bit(
     assert str(exc.value).endswith("sample 3: robot.I_c: must be > 0, got -0.0")
 
 
+def test_a_minus_zero_bound_or_sigma_is_zero() -> None:
+    # Found by hypothesis: numpy's generators refuse uniform(0, -0.0) and normal(mu, -0.0)
+    # (they test the sign bit), so -0 is read as 0.
+    for spec in ("robot.m_c=uniform(-0,-0)", "controller.kinematic.k1=normal(-0,-0)"):
+        assert [math.copysign(1.0, p) for p in parse_vary(spec).params] == [1.0, 1.0], spec
+    spec = parse_vary("controller.kinematic.k1=normal(2,-0)")
+    (run,) = plan_runs(analytic_base(), [spec], samples=1, seed=0)
+    assert run.overrides["controller.kinematic.k1"] == 2.0
+    with pytest.raises(ScenarioError, match=r"robot.m_c: must be > 0, got 0.0"):
+        plan_runs(analytic_base(), [parse_vary("robot.m_c=uniform(0,-0)")], samples=1, seed=0)
+
+
 def test_grid_times_monte_carlo_reuses_the_same_samples() -> None:
     specs = [parse_vary("controller.type=asmc,smc"), parse_vary("robot.m_c=uniform(20,40)")]
     plans = plan_runs(analytic_base(), specs, samples=3, seed=0)

@@ -156,8 +156,9 @@ def _monte_carlo(text: str, key: str, spec: str, head: str) -> VarySpec:
     if m is None:
         arg = "A,B" if head == "uniform" else "MU,SIGMA"
         raise _bad(text, f"expected {head}({arg})")
-    a = _float(text, m.group(2), "first argument")
-    b = _float(text, m.group(3), "second argument")
+    # + 0.0: -0 is 0 here (numpy's generators refuse a high or a scale with its sign bit set)
+    a = _float(text, m.group(2), "first argument") + 0.0
+    b = _float(text, m.group(3), "second argument") + 0.0
     if head == "uniform":
         if b < a:
             raise _bad(text, f"uniform(A,B) needs B >= A, got A = {a:g}, B = {b:g}")

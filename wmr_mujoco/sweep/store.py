@@ -360,10 +360,6 @@ class ResultStore:
         """The varied keys, in ``--vary`` order."""
         return list(self._meta("varied") or [])
 
-    def run_ids(self) -> set[str]:
-        """The ids of every recorded run."""
-        return {r[0] for r in self._conn.execute("SELECT run_id FROM runs")}
-
     def recorded(self) -> dict[int, str]:
         """``{plan index: run id}`` of every recorded run."""
         return {int(i): str(rid) for i, rid in self._conn.execute("SELECT idx, run_id FROM runs")}

@@ -159,6 +159,59 @@ def test_interrupted_study_resumes_without_duplicates_to_the_same_trials(tmp_pat
     assert sorted(trial_params(cut)) == list(range(12))
 
 
+def test_ctrl_c_while_the_study_is_made_leaves_a_study_that_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A Ctrl-C that lands while ``study.db`` and ``results.sqlite`` are made (between the
+    two, here) is delivered once both are whole: the study resumes and gives the trials of
+    one that ran through. (Found by Ctrl-C at 1.8 and 2.2 s of a real ``wmr tune``: a
+    folder with ``results.sqlite`` alone, or a ``study.db`` without its study, which
+    ``--resume`` refused and a new study would not overwrite.)"""
+    import os
+    import signal
+
+    from wmr_mujoco.sweep import tune as tune_mod
+
+    opts = {"trials": 3, "batch": 3, "seed": 4}
+    through = run_tune(small(tmp_path / "through", **opts))
+    real = tune_mod.ResultStore.create
+
+    def interrupted(*args: Any, **kwargs: Any) -> Any:
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C after the study, before the store
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tune_mod.ResultStore, "create", interrupted)
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(small(cut, **opts))
+    monkeypatch.setattr(tune_mod.ResultStore, "create", real)
+    assert sorted(p.name for p in cut.iterdir()) == ["results.sqlite", "study.db"]
+    resumed = run_tune(small(cut, resume=True, **opts))
+    assert resumed.exit_code == through.exit_code == 0
+    assert trial_params(cut) == trial_params(tmp_path / "through")
+
+
+def test_a_study_cut_short_while_it_is_made_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A study whose making fails half-way (here: after Optuna created its tables) leaves
+    no ``study.db``, no half-made dot-file and no store: a new study into the folder
+    starts."""
+    real = optuna.Study.set_user_attr
+
+    def broken(self: Any, key: str, value: Any) -> None:
+        real(self, key, value)
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(optuna.Study, "set_user_attr", broken)
+    out = tmp_path / "study"
+    with pytest.raises(OSError, match="No space left"):
+        run_tune(small(out, trials=2))
+    assert list(out.iterdir()) == []
+    monkeypatch.setattr(optuna.Study, "set_user_attr", real)
+    assert run_tune(small(out, trials=2)).exit_code == 0
+
+
 # --------------------------------------------------------------------------- bad input
 BASE = [
     "tune",

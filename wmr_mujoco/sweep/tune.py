@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -38,6 +39,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco.config import ScenarioError
+from wmr_mujoco.interrupts import deferred_interrupts
 from wmr_mujoco.outputs import default_out_dir
 from wmr_mujoco.sweep import choose_executor, tune_report, usable_cpus
 from wmr_mujoco.sweep.executors import (
@@ -182,17 +184,22 @@ def _open(optuna: Any, out: Path, study: Study, *, resume: bool) -> tuple[Result
     definition = study.definition()
     storage = f"sqlite:///{(out / 'study.db').resolve()}"
     if not resume:
-        store = ResultStore.create(out / "results.sqlite", definition, _varied(study))
-        ostudy = optuna.create_study(
-            storage=storage,
-            study_name="wmr-tune",
-            directions=["minimize"] * len(study.objectives),
-            sampler=_sampler(optuna, study, 0),
+        # Both files whole or neither, whatever interrupts it: made with Ctrl-C and SIGTERM
+        # held, the study under a dot-name renamed into place once complete, then the store
+        # (which makes itself the same way). A cut-short start leaves nothing to refuse.
+        made: ResultStore | None = None
+        try:
+            with deferred_interrupts():
+                _create_study(optuna, out / "study.db", study, definition)
+                made = ResultStore.create(out / "results.sqlite", definition, _varied(study))
+        except BaseException:  # the Ctrl-C held meanwhile: both files are whole, and closed
+            if made is not None:
+                made.close()
+            raise
+        store = made
+        return store, optuna.load_study(
+            study_name="wmr-tune", storage=storage, sampler=_sampler(optuna, study, 0)
         )
-        ostudy.set_user_attr("definition", canonical_json(definition))
-        if (first := study.scenario_params()) is not None:
-            ostudy.enqueue_trial(first, user_attrs={"origin": "the scenario's own values"})
-        return store, ostudy
     store = ResultStore.open(out / "results.sqlite")
     held = store.definition
     if held != definition:
@@ -208,6 +215,28 @@ def _open(optuna: Any, out: Path, study: Study, *, resume: bool) -> tuple[Result
         store.close()
         raise ScenarioError(f"--resume: {out / 'study.db'}: not a wmr tune study ({exc})") from None
     return store, ostudy
+
+
+def _create_study(optuna: Any, path: Path, study: Study, definition: dict[str, Any]) -> None:
+    """The Optuna study of ``study`` in a new ``path``: made whole under a dot-name, its
+    connections closed, then renamed into place (nothing is left if it is cut short)."""
+    new = path.with_name(f".{path.name}.{os.getpid()}.new")
+    try:
+        storage = optuna.storages.RDBStorage(f"sqlite:///{new.resolve()}")
+        ostudy = optuna.create_study(
+            storage=storage,
+            study_name="wmr-tune",
+            directions=["minimize"] * len(study.objectives),
+            sampler=_sampler(optuna, study, 0),
+        )
+        ostudy.set_user_attr("definition", canonical_json(definition))
+        if (first := study.scenario_params()) is not None:
+            ostudy.enqueue_trial(first, user_attrs={"origin": "the scenario's own values"})
+        storage.engine.dispose()  # SQLite names its journal after the path: close, then move
+        os.replace(new, path)
+    finally:
+        for leftover in (new, Path(f"{new}-journal"), Path(f"{new}-wal"), Path(f"{new}-shm")):
+            leftover.unlink(missing_ok=True)
 
 
 def _run(

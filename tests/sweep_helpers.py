@@ -233,3 +233,8 @@ def worker_pids(address: str, n: int) -> dict[str, int]:
     with distributed.Client(address, timeout=30, set_as_default=False) as client:
         client.wait_for_workers(n, timeout=60)
         return dict(client.run(os.getpid))
+
+
+def square_and_pid(x: int) -> tuple[int, int]:
+    """``(x * x, the process that computed it)``: for the forked maps' tests."""
+    return x * x, os.getpid()

@@ -14,17 +14,20 @@ from __future__ import annotations
 import io
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
 from wmr_mujoco.interrupts import child_signals, forking, mp_context
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
 
 Row = Mapping[str, Any]
 """A batch's row: a run's varied values, status and summary metrics."""
@@ -72,11 +75,22 @@ def draw_all(todo: Sequence[FigureSpec], *, processes: int = 1) -> list[Path]:
     figure each at a time); the PNGs' paths in ``todo``'s order."""
     for fig in todo:
         fig.path.parent.mkdir(parents=True, exist_ok=True)
-    processes = min(processes, len(todo))
+    return map_forked(draw, todo, processes=processes)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+
+
+def map_forked(fn: Callable[[_T], _R], items: Sequence[_T], *, processes: int) -> list[_R]:
+    """``[fn(x) for x in items]``, on up to ``processes`` forked processes (one item each
+    at a time), in this process where fork is not the start method or one is enough."""
+    processes = min(processes, len(items))
     if processes <= 1 or mp_context().get_start_method() != "fork":
-        return [draw(f) for f in todo]
+        return [fn(x) for x in items]
     with forking(), ProcessPoolExecutor(processes, mp_context=mp_context()) as pool:
-        return list(pool.map(draw, todo))
+        return list(pool.map(fn, items))
 
 
 def _axis(values: Sequence[Any]) -> tuple[list[Any], bool]:
@@ -264,7 +278,7 @@ class Plotter:
 
     def draw_all(self, todo: Sequence[FigureSpec]) -> list[Path]:
         """:func:`draw_all` in the plotter, on every core."""
-        processes = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        processes = usable_cores()
         self._asked = True
         try:
             self._conn.send((list(todo), processes))

@@ -88,3 +88,19 @@ def test_plot_run_accepts_a_loaded_log(run_log: Path, tmp_path: Path) -> None:
     paths = plot_run(load(run_log), tmp_path, title="case (ii)")
     assert len(paths) == len(FIGURE_FILES)
     assert all(p.exists() for p in paths)
+
+
+def test_figures_are_drawn_on_forked_processes_in_order() -> None:
+    """``map_forked`` (what ``plot_run`` and a batch's figures use) gives ``fn``'s results
+    in the items' order, computed in other processes; one item is computed here."""
+    import os
+
+    from sweep_helpers import square_and_pid
+
+    from wmr_mujoco.plotter import map_forked
+
+    out = map_forked(square_and_pid, list(range(7)), processes=2)
+    assert [v for v, _ in out] == [x * x for x in range(7)]
+    pids = {pid for _, pid in out}
+    assert os.getpid() not in pids and len(pids) <= 2  # (how the two share them is theirs)
+    assert map_forked(square_and_pid, [3], processes=2) == [(9, os.getpid())]

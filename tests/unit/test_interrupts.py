@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import threading
 
 from wmr_mujoco import config, runner
 from wmr_mujoco.interrupts import begin_process, held_interrupts, pass_on, stop_on_first
@@ -37,22 +36,8 @@ def test_an_interrupt_during_set_up_stops_the_run_before_its_first_step() -> Non
     assert result.summary["interrupted"] is True
 
 
-def test_an_interrupt_mid_run_keeps_the_steps_run_so_far() -> None:
-    scn = config.load("paper-disturbance", ["sim.duration=600"])
-    timer = threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        result = runner.run(scn, log=False).result
-    finally:
-        timer.cancel()
-    assert result.interrupted and not result.diverged
-    assert 0 < len(result) < 600_000
-    assert len(result) % 1000 == 0  # whole chunks: the interrupt is taken between them
-    assert result.summary["duration_s"] == len(result) * 1e-3
-
-
-class _CtrlCAtTheEnd:
-    """A recorder that gets a Ctrl-C as it takes the run's last row."""
+class _CtrlCAt:
+    """A recorder that gets a Ctrl-C as it takes row ``steps`` of the run."""
 
     def __init__(self, steps: int) -> None:
         self.steps = steps
@@ -64,6 +49,18 @@ class _CtrlCAtTheEnd:
             os.kill(os.getpid(), signal.SIGINT)
 
 
+def test_an_interrupt_mid_run_keeps_the_steps_run_so_far() -> None:
+    # The Ctrl-C lands as the third chunk's rows are taken, whatever the machine's speed
+    # (a timer at 1.5 s once fired before a loaded machine had run the first chunk).
+    scn = config.load("paper-disturbance", ["sim.duration=600"])
+    mid = _CtrlCAt(3000)
+    result = runner.run(scn, log=False, extra_recorders=[mid]).result
+    assert result.interrupted and not result.diverged
+    # Whole chunks: the interrupt is taken between them, before the fourth.
+    assert len(result) == mid.rows == 3000
+    assert result.summary["duration_s"] == len(result) * 1e-3
+
+
 def test_an_interrupt_after_the_last_step_keeps_the_run_and_reaches_the_caller(
     tmp_path: object,
 ) -> None:
@@ -73,7 +70,7 @@ def test_an_interrupt_after_the_last_step_keeps_the_run_and_reaches_the_caller(
     from pathlib import Path
 
     out = Path(str(tmp_path)) / "run"
-    late = _CtrlCAtTheEnd(500)
+    late = _CtrlCAt(500)  # the last row
     scn = config.load("paper-disturbance", ["sim.duration=0.5"])
     try:
         runner.run(scn, out, log=False, extra_recorders=[late])

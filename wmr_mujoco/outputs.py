@@ -17,6 +17,7 @@ import json
 import math
 import os
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -116,6 +117,22 @@ def write_json(path: Path, data: Any) -> None:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise OutputError(f"{path}: cannot write: {_why(exc)}") from None
+
+
+@contextlib.contextmanager
+def made_whole(path: Path) -> Iterator[Path]:
+    """The path to make a new file ``path`` at: a dot-name beside it, renamed into place
+    when the block ends well, so that a Ctrl-C, a kill or an error meanwhile leaves no
+    half-made ``path`` (which a resume would refuse and a new run would not overwrite).
+    The dot-name and SQLite's files beside it are removed either way; close the file in
+    the block (SQLite names its journal after the path it opened)."""
+    new = path.with_name(f".{path.name}.{os.getpid()}.new")
+    try:
+        yield new
+        os.replace(new, path)
+    finally:
+        for leftover in (new, *(Path(f"{new}-{s}") for s in ("journal", "wal", "shm"))):
+            leftover.unlink(missing_ok=True)
 
 
 def _nan_to_none(x: Any) -> Any:

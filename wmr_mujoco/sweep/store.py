@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sqlite3
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -35,7 +34,7 @@ from typing import Any, Literal
 
 from wmr_mujoco import __version__
 from wmr_mujoco.config import ScenarioError
-from wmr_mujoco.outputs import FolderLock
+from wmr_mujoco.outputs import FolderLock, made_whole
 from wmr_mujoco.sweep.plan import RunPlan, canonical_json
 
 #: The layout of ``results.sqlite`` (its ``batch`` row ``store_format``). Stores written
@@ -277,17 +276,12 @@ class ResultStore:
             # Made whole under another name, then renamed: a Ctrl-C or a kill in between
             # leaves no store rather than an empty file that --resume cannot open and a
             # new batch will not overwrite.
-            new = path.with_name(f".{path.name}.{os.getpid()}.new")
-            conn = cls._connect(new)
-            try:
-                cls._create_tables(conn, definition, varied)
-                conn.close()  # the last connection: SQLite folds its WAL into the file
-                os.replace(new, path)
-            except BaseException:
-                conn.close()
-                for leftover in (new, Path(f"{new}-wal"), Path(f"{new}-shm")):
-                    leftover.unlink(missing_ok=True)
-                raise
+            with made_whole(path) as new:
+                conn = cls._connect(new)
+                try:
+                    cls._create_tables(conn, definition, varied)
+                finally:
+                    conn.close()  # the last connection: SQLite folds its WAL into the file
             conn = cls._connect(path)
         except BaseException:
             if lock is not None:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -40,7 +39,7 @@ from typing import Any, Literal
 
 from wmr_mujoco.config import ScenarioError
 from wmr_mujoco.interrupts import deferred_interrupts
-from wmr_mujoco.outputs import default_out_dir
+from wmr_mujoco.outputs import default_out_dir, made_whole
 from wmr_mujoco.sweep import choose_executor, tune_report, usable_cpus
 from wmr_mujoco.sweep.executors import (
     Job,
@@ -220,23 +219,20 @@ def _open(optuna: Any, out: Path, study: Study, *, resume: bool) -> tuple[Result
 def _create_study(optuna: Any, path: Path, study: Study, definition: dict[str, Any]) -> None:
     """The Optuna study of ``study`` in a new ``path``: made whole under a dot-name, its
     connections closed, then renamed into place (nothing is left if it is cut short)."""
-    new = path.with_name(f".{path.name}.{os.getpid()}.new")
-    try:
+    with made_whole(path) as new:
         storage = optuna.storages.RDBStorage(f"sqlite:///{new.resolve()}")
-        ostudy = optuna.create_study(
-            storage=storage,
-            study_name="wmr-tune",
-            directions=["minimize"] * len(study.objectives),
-            sampler=_sampler(optuna, study, 0),
-        )
-        ostudy.set_user_attr("definition", canonical_json(definition))
-        if (first := study.scenario_params()) is not None:
-            ostudy.enqueue_trial(first, user_attrs={"origin": "the scenario's own values"})
-        storage.engine.dispose()  # SQLite names its journal after the path: close, then move
-        os.replace(new, path)
-    finally:
-        for leftover in (new, Path(f"{new}-journal"), Path(f"{new}-wal"), Path(f"{new}-shm")):
-            leftover.unlink(missing_ok=True)
+        try:
+            ostudy = optuna.create_study(
+                storage=storage,
+                study_name="wmr-tune",
+                directions=["minimize"] * len(study.objectives),
+                sampler=_sampler(optuna, study, 0),
+            )
+            ostudy.set_user_attr("definition", canonical_json(definition))
+            if (first := study.scenario_params()) is not None:
+                ostudy.enqueue_trial(first, user_attrs={"origin": "the scenario's own values"})
+        finally:
+            storage.engine.dispose()  # SQLite names its journal after the path: close, move
 
 
 def _run(

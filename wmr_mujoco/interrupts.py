@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.context
+import os
 import signal
 import sys
 import threading
@@ -127,6 +128,13 @@ def deferred_interrupts() -> Iterator[None]:
 
 
 # --------------------------------------------------------------------------- children
+def usable_cpus() -> int:
+    """The CPUs this process may run on (how many children to fork at the most)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def mp_context() -> multiprocessing.context.ForkContext | multiprocessing.context.SpawnContext:
     """``fork`` on Linux (children inherit this process's imports and compiled code),
     ``spawn`` elsewhere (where fork is unsafe or missing)."""

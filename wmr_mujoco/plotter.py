@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import io
 import math
-import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ from typing import Any, Literal, TypeVar
 
 import numpy as np
 
-from wmr_mujoco.interrupts import child_signals, forking, mp_context
+from wmr_mujoco.interrupts import child_signals, forking, mp_context, usable_cpus
 
 _T = TypeVar("_T")
 _R = TypeVar("_R")
@@ -76,11 +75,6 @@ def draw_all(todo: Sequence[FigureSpec], *, processes: int = 1) -> list[Path]:
     for fig in todo:
         fig.path.parent.mkdir(parents=True, exist_ok=True)
     return map_forked(draw, todo, processes=processes)
-
-
-def usable_cores() -> int:
-    """The cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
 
 
 def map_forked(fn: Callable[[_T], _R], items: Sequence[_T], *, processes: int) -> list[_R]:
@@ -278,7 +272,7 @@ class Plotter:
 
     def draw_all(self, todo: Sequence[FigureSpec]) -> list[Path]:
         """:func:`draw_all` in the plotter, on every core."""
-        processes = usable_cores()
+        processes = usable_cpus()
         self._asked = True
         try:
             self._conn.send((list(todo), processes))

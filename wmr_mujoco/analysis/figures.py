@@ -30,7 +30,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from wmr_mujoco.plotter import map_forked, usable_cores
+from wmr_mujoco.interrupts import usable_cpus
+from wmr_mujoco.plotter import map_forked
 from wmr_mujoco.recording import REFERENCE_RGBA, TRAVELLED_RGBA, Log, load
 
 __all__ = ["FIGURE_FILES", "plot_run"]
@@ -241,4 +242,4 @@ def plot_run(
         (file, out / file, name, d, {k: sig[k] for k in keys})
         for file, (_, keys) in _FIGURES.items()
     ]
-    return map_forked(_draw, tasks, processes=usable_cores())
+    return map_forked(_draw, tasks, processes=usable_cpus())

@@ -28,7 +28,6 @@ another) into it raises :class:`~wmr_mujoco.outputs.OutputError` naming the hold
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections import Counter
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco.config import Scenario, ScenarioError, load
+from wmr_mujoco.interrupts import usable_cpus
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.outputs import default_out_dir, prepare_dir
 from wmr_mujoco.plotter import Plotter
@@ -144,13 +144,6 @@ class BatchOutcome:
     files: tuple[Path, ...]
     summary: dict[str, Any]
     ran: int
-
-
-def usable_cpus() -> int:
-    """The CPUs this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
 
 
 def choose_executor(todo: Sequence[RunPlan], workers: int) -> Literal["inline", "pool"]:

@@ -8,7 +8,9 @@ Prints a table and (with --json) a JSON file of:
   (a2) the same loop compiled with numba, calling MuJoCo's C ``mj_step`` directly (what the
       compiled step loop pays for the physics; the difference to (a) is the Python binding);
   (b) the paper-disturbance closed loop on MuJoCo, no logging (the runner's default,
-      compiled step loop), and (b0) the same on the plain Python step loop;
+      compiled step loop), and (b0) the same on the plain Python step loop; (b1) (b) with
+      ``mj_step`` replaced by a C function that does nothing, in a fresh process: what the
+      step loop itself costs (controller, sensor, row, checks, metrics, chunking);
   (c) the same with the full MCAP log (until the log is closed and indexed), and (c0) on
       the plain loop; (c') its steady-state cost per step, from runs of ``--duration`` and
       three times that (the writer process's start and the log's close cancel); (c60) the
@@ -22,12 +24,15 @@ Prints a table and (with --json) a JSON file of:
       summary and heat maps included) of ``--batch-runs`` runs (a grid of ``robot.m_c`` x
       ``robot.I_c`` on ``paper-uncertain``, MuJoCo, 20 s each) on one worker per core:
       robot-steps per second of wall time, against native ``mujoco.rollout`` open-loop
-      throughput on the same model (the batch's MJCF) with as many threads;
+      throughput on the same model (the batch's MJCF) with as many threads; and the sum
+      of the runs' own step-loop times over the workers, what the command would reach if
+      nothing but its step loops cost time;
   (e2) the wall time of a whole ``wmr batch`` command of 2 runs of 0.1 s (what a small
       sweep costs beyond its runs);
   (f) peak memory of a 60 s run against a 600 s run (simulated time), logging on;
   (g) the log of the 60 s run: its size (MB per simulated second) and the time of
-      ``recording.load`` reading it back.
+      ``recording.load`` reading it back; and two lossless floors of its size, from its
+      own rows (:func:`log_floors`).
 
 and the ratios (b)/(a), (c)/(a), (e)/native. Every time is the median of ``--reps``
 repetitions. Times are per physics step (here one control step = one physics step).
@@ -115,6 +120,46 @@ def closed_loop(duration: float, *, plant: str, log: bool, compiled: bool = True
         # of one step.
         setup = _setup_time(scn, plant, loop)
         return (total - setup) / len(outcome.result)
+
+
+_NO_PHYSICS = """
+import sys, statistics
+import numba
+from numba import types as nbtypes
+from wmr_mujoco import config, runner
+from wmr_mujoco.sim import kernel
+
+@numba.cfunc(nbtypes.void(nbtypes.intp, nbtypes.intp))
+def no_step(model, data):
+    pass
+
+class NoStep(nbtypes.WrapperAddressProtocol):
+    def __wrapper_address__(self):
+        return no_step.address
+    def signature(self):
+        return nbtypes.void(nbtypes.intp, nbtypes.intp)
+
+# This process only: the compiled loop calls a C function that does nothing where it calls
+# MuJoCo's mj_step (the same loop, from the same cache: the step is an argument).
+kernel.mj_step_function = lambda: NoStep()
+scn = config.load("paper-disturbance", [f"sim.duration={sys.argv[1]}"])
+runner.run(scn, compiled=True)
+walls = []
+for _ in range(int(sys.argv[2])):
+    out = runner.run(scn, compiled=True)
+    walls.append(out.result.wall_time_s / len(out.result))
+print(statistics.median(walls))
+"""
+
+
+def loop_without_physics(duration: float, reps: int) -> float:
+    """(b1) seconds per step of (b) with MuJoCo's ``mj_step`` replaced by a C function that
+    does nothing (in a fresh process): what the step loop costs beyond the physics, the
+    controller, sensor, row, divergence check, metrics and chunking. The plant never moves,
+    so the controller sees a constant state; its arithmetic does not depend on it."""
+    args = [sys.executable, "-c", _NO_PHYSICS, str(duration), str(reps)]
+    out = subprocess.run(args, capture_output=True, text=True, check=True, timeout=600)
+    return float(out.stdout.split()[-1])
 
 
 def logged_in_process(duration: float) -> float:
@@ -212,7 +257,42 @@ def log_size_and_load(duration: float, reps: int) -> dict[str, float]:
             return elapsed
 
         load_s, samples = median_of(reps, read)
-    return {"mb": mb, "mb_per_sim_s": mb / duration, "load_s": load_s, "load_samples_s": samples}
+        floors = log_floors(recording.load(path).rows)
+    return {"mb": mb, "mb_per_sim_s": mb / duration, "load_s": load_s, "load_samples_s": samples,
+            **floors}  # fmt: skip
+
+
+def log_floors(rows: Any) -> dict[str, float]:
+    """(g) what a lossless log of these rows could weigh (MB), bit-exact:
+
+    - ``per_step_mb``: one message a step holding only the columns that are neither
+      constant nor a copy of another column (what Foxglove can plot at the control rate),
+      zstd level 19 over 1 MiB of messages at a time (the MCAP chunks);
+    - ``columnar_mb``: the same columns each stored alone as the XOR of consecutive values,
+      byte planes apart (the best-known lossless layout for smooth float64 series, which no
+      Foxglove decoder reads), zstd level 19. The message framing, index and 3D scene
+      are not counted in either.
+    """
+    import zstandard
+
+    zstd = zstandard.ZstdCompressor(level=19)
+    bits = np.ascontiguousarray(rows).view(np.uint64)
+    keep, seen = [], set()
+    for j in range(bits.shape[1]):
+        col = bits[:, j].tobytes()
+        if col not in seen and (bits[:, j] != bits[0, j]).any():
+            keep.append(j)
+        seen.add(col)
+    msgs = np.ascontiguousarray(bits[:, keep]).tobytes()
+    step = 1 << 20
+    per_step = sum(len(zstd.compress(msgs[i : i + step])) for i in range(0, len(msgs), step))
+    columnar = 0
+    for j in keep:
+        u = bits[:, j]
+        x = np.concatenate([u[:1], u[1:] ^ u[:-1]])
+        columnar += len(zstd.compress(x.view(np.uint8).reshape(-1, 8).T.tobytes()))
+    return {"columns_varying": len(keep), "columns": int(bits.shape[1]),
+            "per_step_mb": per_step / 1e6, "columnar_mb": columnar / 1e6}  # fmt: skip
 
 
 def _setup_time(scn: Any, plant: str, compiled: bool | None) -> float:
@@ -257,9 +337,12 @@ def batch_grid(runs: int) -> list[str]:
     return ["--vary", f"robot.m_c=15:45:{runs // 4}", "--vary", "robot.I_c=5.625:25.625:4"]
 
 
-def whole_batch(vary: list[str], duration: float, workers: int) -> tuple[float, float]:
+def whole_batch(vary: list[str], duration: float, workers: int) -> tuple[float, float, float]:
     """A whole ``wmr batch`` command in a fresh process, as a user types it: its wall time
-    (s) and the time its own summary line gives to the runs alone."""
+    (s), the time its own summary line gives to the runs alone, and the sum of the runs'
+    own step-loop times (``wall_time_s`` of ``results.csv``)."""
+    import csv
+
     wmr = Path(sys.executable).parent / "wmr"
     with tempfile.TemporaryDirectory() as tmp:
         argv = [str(wmr), "batch", BATCH_SCENARIO, *vary, "--set", f"sim.duration={duration}",
@@ -268,11 +351,13 @@ def whole_batch(vary: list[str], duration: float, workers: int) -> tuple[float, 
         proc = subprocess.run(argv, capture_output=True, text=True, timeout=3600, cwd=tmp,
                               check=False)  # fmt: skip
         wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"wmr batch failed ({proc.returncode}): {proc.stderr}")
+        if proc.returncode != 0:
+            raise RuntimeError(f"wmr batch failed ({proc.returncode}): {proc.stderr}")
+        with open(Path(tmp) / "b" / "results.csv", newline="") as f:
+            loops = sum(float(r["wall_time_s"]) for r in csv.DictReader(f))
     # "wmr batch: 32/32 runs recorded (...); ran 32 in 4.1 s; outputs in ..."
     ran = float(proc.stdout.rsplit("; ran ", 1)[1].split(" in ", 1)[1].split(" s;", 1)[0])
-    return wall, ran
+    return wall, ran, loops
 
 
 def batch_model_xml() -> str:
@@ -310,19 +395,26 @@ def bench_batch(reps: int, runs: int, workers: int) -> dict[str, Any]:
     walls = [whole_batch(vary, duration, workers) for _ in range(reps)]
     natives = [native_rollout(runs, round(duration / 0.001), workers, xml) for _ in range(reps)]
     small = [whole_batch(["--vary", "robot.m_c=20,40"], 0.1, workers)[0] for _ in range(reps)]
-    wall = statistics.median(w for w, _ in walls)
+    wall = statistics.median(w for w, _, _ in walls)
     native = statistics.median(natives)
     e = steps / wall
+    # The runs' own step loops spread over the workers: what the command would reach if it
+    # cost nothing else (no start-up, no model builds, no pool, no outputs).
+    loops = statistics.median(s for _, _, s in walls) / workers
     return {
         "runs": runs,
         "workers": workers,
         "e_whole_batch_steps_per_s": e,
         "e_whole_batch_wall_s": wall,
-        "e_runs_only_s": statistics.median(r for _, r in walls),
+        "e_runs_only_s": statistics.median(r for _, r, _ in walls),
+        "e_step_loops_s": loops,
+        "e_step_loops/native": steps / loops / native,
         "native_rollout_steps_per_s": native,
         "e/native": e / native,
         "e2_small_batch_wall_s": statistics.median(small),
-        "samples": {"e_wall_s": [w for w, _ in walls], "e_runs_only_s": [r for _, r in walls],
+        "samples": {"e_wall_s": [w for w, _, _ in walls],
+                    "e_runs_only_s": [r for _, r, _ in walls],
+                    "e_step_loops_s": [s / workers for _, _, s in walls],
                     "native_steps_per_s": natives, "e2_wall_s": small},
     }  # fmt: skip
 
@@ -334,6 +426,8 @@ def print_batch(r: dict[str, Any]) -> None:
          f"{r['e_whole_batch_steps_per_s']:8.0f} steps/s", f"x{r['e/native']:.2f}"),
         (f"    its wall time (runs alone: {r['e_runs_only_s']:.1f} s)",
          f"{r['e_whole_batch_wall_s']:8.2f} s", ""),
+        ("    its runs' own step loops, spread over the workers",
+         f"{r['e_step_loops_s']:8.2f} s", f"x{r['e_step_loops/native']:.2f}"),
         (f"    native rollout, {cores} threads, same model",
          f"{r['native_rollout_steps_per_s']:8.0f} steps/s", "x1.00"),
         ("(e2) whole `wmr batch`, 2 runs x 0.1 s", f"{r['e2_small_batch_wall_s']:8.2f} s", ""),
@@ -345,7 +439,8 @@ def print_batch(r: dict[str, Any]) -> None:
 def batch_targets(r: dict[str, Any]) -> str:
     e, e2 = r["e/native"], r["e2_small_batch_wall_s"]
     return (
-        f"  whole batch >= 0.6 x native rollout: (e) {e:.2f} {'met' if e >= 0.6 else 'NOT met'}; "
+        f"  whole batch >= 0.6 x native rollout: (e) {e:.2f} {'met' if e >= 0.6 else 'NOT met'} "
+        f"(its runs' step loops alone {r['e_step_loops/native']:.2f}); "
         f"small batch < 1.5 s: (e2) {e2:.2f} s {'met' if e2 < 1.5 else 'NOT met'}"
     )
 
@@ -381,6 +476,7 @@ def main() -> None:
     a, a_all = median_of(reps, lambda: bare_mj_step(n))
     a2, a2_all = median_of(reps, lambda: bare_mj_step_compiled(n))
     b, b_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=False))
+    b1 = loop_without_physics(duration, reps)
     c, c_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=True))
     cm, cm_all = median_of(reps, lambda: logged_marginal(duration))
     c1, c1_all = median_of(reps, lambda: logged_in_process(duration))
@@ -399,6 +495,7 @@ def main() -> None:
         "a_bare_mj_step": a * 1e6,
         "a2_bare_mj_step_compiled": a2 * 1e6,
         "b_closed_loop_mujoco": b * 1e6,
+        "b1_closed_loop_without_physics": b1 * 1e6,
         "c_closed_loop_mujoco_logged": c * 1e6,
         "c_marginal_closed_loop_mujoco_logged": cm * 1e6,
         "c1_marginal_closed_loop_mujoco_logged_in_process": c1 * 1e6,
@@ -435,6 +532,7 @@ def main() -> None:
         ("(a) bare mj_step loop", f"{a * 1e6:8.2f} us/step", "1.00"),
         ("(a2) bare mj_step loop, compiled", f"{a2 * 1e6:8.2f} us/step", f"{a2 / a:.2f}"),
         ("(b) closed loop, MuJoCo", f"{b * 1e6:8.2f} us/step", f"{b / a:.2f}"),
+        ("(b1) the same, mj_step a no-op", f"{b1 * 1e6:8.2f} us/step", f"{b1 / a:.2f}"),
         ("(c) closed loop, MuJoCo, full MCAP log", f"{c * 1e6:8.2f} us/step", f"{c / a:.2f}"),
         ("(c') the same, steady state (marginal)", f"{cm * 1e6:8.2f} us/step", f"{cm / a:.2f}"),
         ("(c1) the same, log written in process", f"{c1 * 1e6:8.2f} us/step", f"{c1 / a:.2f}"),
@@ -448,7 +546,10 @@ def main() -> None:
         print(f"{label:<42} {value:>18}   x{ratio}")
     print(
         f"(g) log of the 60 s run: {g['mb']:.1f} MB ({g['mb_per_sim_s']:.3f} MB per simulated "
-        f"second); recording.load {g['load_s']:.2f} s (median of {reps})"
+        f"second); recording.load {g['load_s']:.2f} s (median of {reps})\n"
+        f"    lossless floors of its {g['columns_varying']} varying, distinct columns (of "
+        f"{g['columns']}): a message a step {g['per_step_mb']:.1f} MB, column by column "
+        f"{g['columnar_mb']:.1f} MB (zstd 19; no framing, index or scene)"
     )
     print_batch(batch)
     if "memory" in res:
@@ -472,9 +573,12 @@ def main() -> None:
     print(
         f"  logged closed loop <= 1.5 x bare: (c')/(a) {cm / a:.2f}, (c60f)/(a) {c60f / a:.2f} "
         f"(writer process), (c1)/(a) {c1 / a:.2f} (in process) "
-        f"{'met' if max(cm, c60f) / a <= 1.5 else 'NOT met'}; 60 s log <= 12 MB: "
-        f"{g['mb']:.1f} MB {'met' if g['mb'] <= 12 else 'NOT met'}; recording.load < 1 s: "
-        f"{g['load_s']:.2f} s {'met' if g['load_s'] < 1 else 'NOT met'}"
+        f"{'met' if max(cm, c60f) / a <= 1.5 else 'NOT met'} (the unlogged loop (b)/(a) "
+        f"{b / a:.2f}, of which the loop's own work (b1)/(a) {b1 / a:.2f}); 60 s log <= 12 MB: "
+        f"{g['mb']:.1f} MB {'met' if g['mb'] <= 12 else 'NOT met'} (lossless floors "
+        f"{g['per_step_mb']:.1f} MB a message a step, {g['columnar_mb']:.1f} MB column by "
+        f"column); recording.load < 1 s: {g['load_s']:.2f} s "
+        f"{'met' if g['load_s'] < 1 else 'NOT met'}"
     )
     print(batch_targets(batch))
     if args.json:

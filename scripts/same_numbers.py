@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from wmr_mujoco import config, runner
@@ -190,6 +191,7 @@ def fingerprint(name: str, plant: str) -> dict[str, Any]:
     return {
         "rows": {k: [signals[k][i].tolist() for i in picks] for k in sorted(signals)},
         "summary": summary,
+        "mujoco": mujoco.__version__,  # the release whose solver gave these bits
     }
 
 

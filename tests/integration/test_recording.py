@@ -368,7 +368,10 @@ def test_logs_of_the_json_format_still_load() -> None:
 def test_logs_of_a_topic_per_group_still_load() -> None:
     """A log of the CDR format as first written, one topic per group of signals
     (``/wmr/state``, ``/wmr/control``...: paper-disturbance, 0.2 s), loads through its own
-    table to the rows a run of today computes, bit for bit."""
+    table to the rows a run of today computes: bit for bit under the MuJoCo that wrote it,
+    to the tolerance of ``test_same_numbers.py`` under another (MuJoCo 4.2 moved the last
+    bits of the pose by up to 2.5e-13 relative; a column read from the wrong place, or a
+    float64 read as float32, is off by far more)."""
     from wmr_mujoco import config, runner
 
     log = load(FIXTURES / "paper-disturbance-0.2s-topics.mcap")
@@ -377,7 +380,8 @@ def test_logs_of_a_topic_per_group_still_load() -> None:
     run = runner.run(config.load("paper-disturbance", ["sim.duration=0.2"])).result
     want = Signals.from_arrays(run.signals)
     for s in SIGNALS:
-        np.testing.assert_array_equal(log.signals()[s.name], want[s.name], err_msg=s.name)
+        np.testing.assert_allclose(log.signals()[s.name], want[s.name], rtol=1e-9, atol=1e-12,
+                                   err_msg=s.name)  # fmt: skip
 
 
 def test_load_refuses_what_is_not_a_log(

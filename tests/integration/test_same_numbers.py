@@ -7,8 +7,13 @@ both plants, the rows at six times of its first 5 s and the 5 s summary. It was 
 the code before the rewrite produced. New effects are off by default, so they must not move
 these numbers; a change that means to must rewrite the fingerprint and say why.
 
-Tolerance: 1e-9 relative (1e-12 absolute): the numbers are deterministic on one machine;
-the slack only admits another CPU's last-bit rounding in MuJoCo's solver.
+Tolerance: under the MuJoCo release that wrote the fingerprint (each case names it),
+1e-9 relative (1e-12 absolute): the numbers are deterministic on one machine; the slack only
+admits another CPU's last-bit rounding in MuJoCo's solver. Under another release,
+``|a - b| <= 1e-6 max(1, |b|)``: a release moves the last bits of the contact solution,
+and over 5 s of closed loop they grow (MuJoCo 4.2.0 against 4.0.1: at most 3.5e-9 on that
+scale, the wheel angles of ``paper-uncertain``), while a change to a law, a gain or the
+model moves these numbers by far more than 1e-6 within 5 s.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import math
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -33,14 +39,42 @@ def test_the_bundled_scenarios_keep_their_numbers(case: str) -> None:
     name, plant = case.rsplit("-", 1)
     now = same_numbers.fingerprint(name, plant)
     then = DATA[case]
+    rtol, atol = (1e-9, 1e-12) if then["mujoco"] == mujoco.__version__ else (1e-6, 1e-6)
     for key, rows in then["rows"].items():
         np.testing.assert_allclose(
-            np.array(now["rows"][key], float), np.array(rows, float), rtol=1e-9, atol=1e-12,
-            err_msg=f"{case}: signal {key}",
+            np.array(now["rows"][key], float), np.array(rows, float), rtol=rtol, atol=atol,
+            err_msg=f"{case}: signal {key} (fingerprint of MuJoCo {then['mujoco']}, "
+                    f"running {mujoco.__version__})",
         )  # fmt: skip
     for key, value in then["summary"].items():
-        got = now["summary"][key]
-        if isinstance(value, float) and math.isfinite(value):
-            assert got == pytest.approx(value, rel=1e-9, abs=1e-12), (case, key)
-        elif not isinstance(value, float):
-            assert got == value or np.allclose(got, value, rtol=1e-9), (case, key)
+        assert _close(now["summary"][key], value, rtol, atol), (
+            case, key, now["summary"][key], value,
+        )  # fmt: skip
+
+
+def test_the_fingerprint_names_the_mujoco_that_wrote_it() -> None:
+    versions = {case["mujoco"] for case in DATA.values()}
+    assert len(versions) == 1 and all(v.count(".") == 2 for v in versions), versions
+
+
+def _close(got: object, want: object, rtol: float, atol: float) -> bool:
+    """The tolerance above, through the summary's nesting: numbers within it, NaN (or a
+    non-finite number stored as ``None``) only where the fingerprint has it, the rest equal."""
+    if isinstance(want, dict):
+        return (
+            isinstance(got, dict)
+            and got.keys() == want.keys()
+            and all(_close(got[k], want[k], rtol, atol) for k in want)
+        )
+    if isinstance(want, list):
+        return (
+            isinstance(got, list)
+            and len(got) == len(want)
+            and all(_close(g, w, rtol, atol) for g, w in zip(got, want, strict=True))
+        )
+    if isinstance(want, float):
+        if not math.isfinite(want):
+            nan = math.isnan(want)
+            return isinstance(got, float) and (got == want or (nan and math.isnan(got)))
+        return isinstance(got, (int, float)) and got == pytest.approx(want, rel=rtol, abs=atol)
+    return got == want

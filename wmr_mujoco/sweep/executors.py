@@ -82,7 +82,12 @@ def run_job(
             out = logs_dir / plan.run_id
             if out.exists():  # left by an attempt that did not finish: not a result
                 shutil.rmtree(out)
-        outcome = runner.run(plan.scenario, out, log=out is not None, progress=False)
+        # The log is written in this process: a batch runs a worker on every core, so a
+        # writer process per run would only add its start (about 0.3 s) and take a core
+        # from another worker.
+        outcome = runner.run(
+            plan.scenario, out, log=out is not None, progress=False, background_log=False
+        )
         extra = measure(plan, outcome) if measure is not None else {}
     except Exception as exc:
         return error_result(exc)

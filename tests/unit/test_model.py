@@ -363,3 +363,48 @@ def test_random_torques_10s_no_warning_all_finite(caster: str, wheel: str) -> No
     up = np.array([2 * (quat[1] * quat[3] + quat[0] * quat[2]), 0, 0])  # x of body z axis
     up[1] = 2 * (quat[2] * quat[3] - quat[0] * quat[1])
     assert np.linalg.norm(up[:2]) < math.radians(0.1)
+
+
+# --- the MJCF strings kept by to_xml -----------------------------------------------------
+
+
+def _fresh_xml(params: RobotParams, **kwargs: object) -> str:
+    """What to_xml builds, bypassing its kept strings."""
+    from wmr_mujoco.model import mjcf as builder
+
+    root = builder.build_mjcf(params, **kwargs)  # type: ignore[arg-type]
+    return str(root.to_xml_string(precision=builder._XML_PRECISION))
+
+
+def test_to_xml_keeps_each_robots_string_and_tells_apart_every_float() -> None:
+    from wmr_mujoco.model import mjcf as builder
+
+    builder._XML_CACHE.clear()
+    p = RobotParams(d=0.0)
+    first = to_xml(p, caster="swivel")
+    assert to_xml(RobotParams(d=0.0), caster="swivel") is first  # an equal robot: kept
+    assert first == _fresh_xml(p, caster="swivel")
+    # -0.0 == 0.0, but the robot built from it is its own (its sites' positions print -0).
+    negative = to_xml(RobotParams(d=-0.0), caster="swivel")
+    assert negative == _fresh_xml(RobotParams(d=-0.0), caster="swivel")
+    assert negative != first
+    # Every option is part of the key.
+    assert to_xml(p, caster="ball") == _fresh_xml(p, caster="ball") != first
+    assert to_xml(p, caster="swivel", timestep=2e-3) == _fresh_xml(
+        p, caster="swivel", timestep=2e-3
+    )
+
+
+def test_to_xml_keeps_at_most_its_cache_size() -> None:
+    from wmr_mujoco.model import mjcf as builder
+
+    builder._XML_CACHE.clear()
+    for i in range(builder.XML_CACHE_SIZE + 5):
+        to_xml(RobotParams(m_c=30.0 + i))
+    assert len(builder._XML_CACHE) == builder.XML_CACHE_SIZE
+    # The oldest went first: the newest is still the one kept, an early one is built again.
+    newest = RobotParams(m_c=30.0 + builder.XML_CACHE_SIZE + 4)
+    assert to_xml(newest) is to_xml(newest)
+    oldest = repr(RobotParams(m_c=30.0))
+    assert not any(key.startswith(f"({oldest},") for key in builder._XML_CACHE)
+    assert any(key.startswith(f"({newest!r},") for key in builder._XML_CACHE)

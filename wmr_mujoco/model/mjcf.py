@@ -50,6 +50,8 @@ priority 1, so their friction and condim decide the wheels' contacts.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -463,7 +465,21 @@ def to_xml(
     payload: Payload | None = None,
     casters: int = 2,
 ) -> str:
-    """Self-contained MJCF string of :func:`build_mjcf` (floats to 17 significant digits)."""
+    """Self-contained MJCF string of :func:`build_mjcf` (floats to 17 significant digits).
+
+    The strings of the last :data:`XML_CACHE_SIZE` distinct argument sets are kept: a
+    sweep over the controller, the reference or the disturbance, and a study's trials on
+    the same plants, build one robot many times, and dm_control takes about 20 ms for each.
+    The key is the arguments' ``repr``, which tells apart every float (``-0.0`` from
+    ``0.0`` too, which compare equal).
+    """
+    key = repr((params, caster, wheel, timestep, ground, contact, payload, casters))
+    keep = "..." not in key  # numpy elides long arrays in a repr: no key for those
+    with _XML_LOCK:  # a Dask worker may run several runs in threads
+        xml = _XML_CACHE.get(key) if keep else None
+        if xml is not None:
+            _XML_CACHE.move_to_end(key)
+            return xml
     root = build_mjcf(
         params,
         caster=caster,
@@ -474,7 +490,21 @@ def to_xml(
         payload=payload,
         casters=casters,
     )
-    return str(root.to_xml_string(precision=_XML_PRECISION))
+    xml = str(root.to_xml_string(precision=_XML_PRECISION))
+    if keep:
+        with _XML_LOCK:
+            _XML_CACHE[key] = xml
+            while len(_XML_CACHE) > XML_CACHE_SIZE:
+                _XML_CACHE.popitem(last=False)
+    return xml
+
+
+XML_CACHE_SIZE = 16
+"""How many distinct robots' MJCF strings :func:`to_xml` keeps (a string is about 10 kB,
+more with a height field)."""
+
+_XML_CACHE: OrderedDict[str, str] = OrderedDict()
+_XML_LOCK = threading.Lock()
 
 
 def build_model(

@@ -438,9 +438,14 @@ def print_batch(r: dict[str, Any]) -> None:
 
 def batch_targets(r: dict[str, Any]) -> str:
     e, e2 = r["e/native"], r["e2_small_batch_wall_s"]
+    steps = r["runs"] * 20_000
+    # What 0.6 x native leaves for everything but the step loops; a whole batch of two
+    # 0.1 s runs (e2) is that everything (start-up, plan, store, figures) nearly alone.
+    budget = steps / (0.6 * r["native_rollout_steps_per_s"]) - r["e_step_loops_s"]
     return (
         f"  whole batch >= 0.6 x native rollout: (e) {e:.2f} {'met' if e >= 0.6 else 'NOT met'} "
-        f"(its runs' step loops alone {r['e_step_loops/native']:.2f}); "
+        f"(its runs' step loops alone {r['e_step_loops/native']:.2f}: 0.6 x leaves "
+        f"{budget:.2f} s for the rest of the command, where (e2) takes {e2:.2f} s); "
         f"small batch < 1.5 s: (e2) {e2:.2f} s {'met' if e2 < 1.5 else 'NOT met'}"
     )
 

@@ -249,15 +249,18 @@ def log_size_and_load(duration: float, reps: int) -> dict[str, float]:
         path = Path(tmp) / "run" / "run.mcap"
         mb = path.stat().st_size / 1e6
 
+        rows: list[Any] = []  # the rows the reads gave, for the floors
+
         def read() -> float:
             t0 = time.perf_counter()
             log = recording.load(path)
             elapsed = time.perf_counter() - t0
             assert len(log.rows) == round(duration * 1000)
+            rows[:] = [log.rows]
             return elapsed
 
         load_s, samples = median_of(reps, read)
-        floors = log_floors(recording.load(path).rows)
+    floors = log_floors(rows[0])
     return {"mb": mb, "mb_per_sim_s": mb / duration, "load_s": load_s, "load_samples_s": samples,
             **floors}  # fmt: skip
 
@@ -403,6 +406,7 @@ def bench_batch(reps: int, runs: int, workers: int) -> dict[str, Any]:
     loops = statistics.median(s for _, _, s in walls) / workers
     return {
         "runs": runs,
+        "steps": steps,
         "workers": workers,
         "e_whole_batch_steps_per_s": e,
         "e_whole_batch_wall_s": wall,
@@ -438,10 +442,9 @@ def print_batch(r: dict[str, Any]) -> None:
 
 def batch_targets(r: dict[str, Any]) -> str:
     e, e2 = r["e/native"], r["e2_small_batch_wall_s"]
-    steps = r["runs"] * 20_000
     # What 0.6 x native leaves for everything but the step loops; a whole batch of two
     # 0.1 s runs (e2) is that everything (start-up, plan, store, figures) nearly alone.
-    budget = steps / (0.6 * r["native_rollout_steps_per_s"]) - r["e_step_loops_s"]
+    budget = r["steps"] / (0.6 * r["native_rollout_steps_per_s"]) - r["e_step_loops_s"]
     return (
         f"  whole batch >= 0.6 x native rollout: (e) {e:.2f} {'met' if e >= 0.6 else 'NOT met'} "
         f"(its runs' step loops alone {r['e_step_loops/native']:.2f}: 0.6 x leaves "

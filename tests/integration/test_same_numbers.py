@@ -47,9 +47,15 @@ def test_the_bundled_scenarios_keep_their_numbers(case: str) -> None:
                     f"running {mujoco.__version__})",
         )  # fmt: skip
     for key, value in then["summary"].items():
-        assert _close(now["summary"][key], value, rtol, atol), (
-            case, key, now["summary"][key], value,
-        )  # fmt: skip
+        # Nested values (velocity_error_rms is a dict, torque_peak_Nm a list) leaf by leaf,
+        # flattened as the script's own check does.
+        got: dict[str, object] = {}
+        want: dict[str, object] = {}
+        same_numbers._flat(now["summary"][key], key, got)
+        same_numbers._flat(value, key, want)
+        assert got.keys() == want.keys(), (case, key, now["summary"][key], value)
+        for leaf, w in want.items():
+            assert _close(got[leaf], w, rtol, atol), (case, leaf, got[leaf], w)
 
 
 def test_the_fingerprint_names_the_mujoco_that_wrote_it() -> None:
@@ -58,20 +64,8 @@ def test_the_fingerprint_names_the_mujoco_that_wrote_it() -> None:
 
 
 def _close(got: object, want: object, rtol: float, atol: float) -> bool:
-    """The tolerance above, through the summary's nesting: numbers within it, NaN (or a
-    non-finite number stored as ``None``) only where the fingerprint has it, the rest equal."""
-    if isinstance(want, dict):
-        return (
-            isinstance(got, dict)
-            and got.keys() == want.keys()
-            and all(_close(got[k], want[k], rtol, atol) for k in want)
-        )
-    if isinstance(want, list):
-        return (
-            isinstance(got, list)
-            and len(got) == len(want)
-            and all(_close(g, w, rtol, atol) for g, w in zip(got, want, strict=True))
-        )
+    """The tolerance above for one value: numbers within it, NaN only where the fingerprint
+    has it (a non-finite number is stored as ``None``), the rest equal."""
     if isinstance(want, float):
         if not math.isfinite(want):
             nan = math.isnan(want)

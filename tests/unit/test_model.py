@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -368,12 +369,12 @@ def test_random_torques_10s_no_warning_all_finite(caster: str, wheel: str) -> No
 # --- the MJCF strings kept by to_xml -----------------------------------------------------
 
 
-def _fresh_xml(params: RobotParams, **kwargs: object) -> str:
-    """What to_xml builds, bypassing its kept strings."""
+def _fresh_xml(params: RobotParams, **kwargs: Any) -> str:
+    """What to_xml builds when it keeps nothing yet (its strings emptied first)."""
     from wmr_mujoco.model import mjcf as builder
 
-    root = builder.build_mjcf(params, **kwargs)  # type: ignore[arg-type]
-    return str(root.to_xml_string(precision=builder._XML_PRECISION))
+    builder._XML_CACHE.clear()
+    return to_xml(params, **kwargs)
 
 
 def test_to_xml_keeps_each_robots_string_and_tells_apart_every_float() -> None:

@@ -565,6 +565,10 @@ def test_layout_references_logged_paths(
     assert three_d["followTf"] == "base_link"
     assert set(three_d["topics"]) <= set(log.topics)
     assert three_d["layers"]["grid"]["frameId"] == "grid"  # a frame the log's /tf moves
+    # Frame-to-frame links subdued: no labels, thin, a translucent grey (#RRGGBBAA).
+    links = three_d["scene"]["transforms"]
+    assert links["showLabel"] is False and links["lineWidth"] < 1 and links["axisScale"] < 1
+    assert len(links["lineColor"]) == 9 and int(links["lineColor"][7:], 16) < 0xFF
     # Every panel in the tree is configured and vice versa.
     leaves: list[str] = []
 

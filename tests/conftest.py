@@ -12,8 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sweep_helpers
+from hypothesis import settings
 
 from wmr_mujoco.signals import COLUMNS, WIDTH
+
+# The README's test command and CI draw the same examples on every run ("ci": derandomized,
+# no example database), so a commit that changes nothing cannot turn the suite red.
+# `pytest --hypothesis-profile=explore` draws new examples and remembers failing ones.
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, max_examples=1000, print_blob=True)
+settings.load_profile("ci")
 
 
 def pytest_configure(config: pytest.Config) -> None:

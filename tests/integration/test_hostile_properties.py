@@ -8,6 +8,7 @@ exception (which the CLI would report as an internal error, exit code 3).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import random
@@ -164,6 +165,17 @@ vary_specs = st.one_of(
 )
 
 
+def most_runs(spec: str, samples: int | None) -> int:
+    """The most runs ``spec`` can plan, read off its text: a grid ``A:B:N`` makes ``N``, a
+    list at most one run per comma-separated item, a Monte-Carlo spec ``samples``."""
+    n = spec.count(",") + 1
+    parts = spec.split(":")
+    if len(parts) == 3:
+        with contextlib.suppress(ValueError):
+            n = max(n, int(parts[2]))
+    return n * max(samples or 1, 1)
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     key=st.one_of(
@@ -183,7 +195,7 @@ def test_any_vary_spec_plans_or_is_refused_in_one_line(
     except config.ScenarioError as exc:
         assert_one_line(exc)
         return
-    assert 1 <= len(plans) <= 12 * max(samples or 1, 1)
+    assert 1 <= len(plans) <= most_runs(spec, samples)
     for plan in plans:  # every planned run is a valid scenario
         base.with_overrides(plan.overrides)
 

@@ -113,7 +113,7 @@ def test_an_interrupt_at_any_moment_of_the_start_leaves_nothing_or_a_whole_run(
     is starting and importing wmr's handler: a Ctrl-C then is Python's own
     KeyboardInterrupt, ending the process by SIGINT before any of the run exists.)"""
     out = tmp_path / "run"
-    proc = start(out, duration=30.0)
+    proc = start(out)  # 600 s: never over before the signal, however fast the machine
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)

@@ -32,7 +32,8 @@ class OutputError(Exception):
     """An output that cannot be written: the message names the path and why (exit code 2)."""
 
 
-def _why(exc: OSError) -> str:
+def why(exc: OSError) -> str:
+    """What an OSError means for a file the user named, in words."""
     if exc.errno == errno.ENAMETOOLONG:
         return "a file name is too long (at most 255 bytes per name)"
     if exc.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -54,7 +55,7 @@ def _probe(folder: Path, label: str) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             probe.unlink()
-        raise OutputError(f"{label}: cannot write there: {_why(exc)}") from None
+        raise OutputError(f"{label}: cannot write there: {why(exc)}") from None
     probe.unlink()
 
 
@@ -75,7 +76,7 @@ def prepare_dir(
     except FileExistsError:  # a parent is a file
         raise OutputError(f"{label}: a parent of the folder is a file") from None
     except OSError as exc:
-        raise OutputError(f"{label}: cannot create the folder: {_why(exc)}") from None
+        raise OutputError(f"{label}: cannot create the folder: {why(exc)}") from None
     _probe(folder, label)
     return folder
 
@@ -90,12 +91,12 @@ def prepare_file(path: str | os.PathLike[str], *, what: str = "-o") -> Path:
     file = Path(path)
     try:
         if len(os.fsencode(file.name)) > 255:
-            raise OutputError(f"{what} {file}: {_why(OSError(errno.ENAMETOOLONG, ''))}")
+            raise OutputError(f"{what} {file}: {why(OSError(errno.ENAMETOOLONG, ''))}")
         if file.is_dir():
             raise OutputError(f"{what} {file}: is a folder; give a file name")
         exists = file.exists()
     except OSError as exc:
-        raise OutputError(f"{what} {file}: {_why(exc)}") from None
+        raise OutputError(f"{what} {file}: {why(exc)}") from None
     prepare_dir(file.parent, label=f"{what} {file} (in {file.parent}/)")
     if exists and not os.access(file, os.W_OK):
         raise OutputError(f"{what} {file}: the existing file is not writable")
@@ -116,7 +117,7 @@ def write_json(path: Path, data: Any) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise OutputError(f"{path}: cannot write: {_why(exc)}") from None
+        raise OutputError(f"{path}: cannot write: {why(exc)}") from None
 
 
 @contextlib.contextmanager
@@ -133,6 +134,29 @@ def made_whole(path: Path) -> Iterator[Path]:
     finally:
         for leftover in (new, *(Path(f"{new}-{s}") for s in ("journal", "wal", "shm"))):
             leftover.unlink(missing_ok=True)
+
+
+def exists(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` exists; ``False`` for a name the system refuses (too long), which
+    the checks of :func:`prepare_dir` and :func:`prepare_file` then name."""
+    try:
+        return Path(path).exists()
+    except (OSError, ValueError):
+        return False
+
+
+@contextlib.contextmanager
+def removed_if_empty(folder: Path, created: bool) -> Iterator[None]:
+    """A block that writes into ``folder``: should it raise, a folder it ``created`` that
+    is still empty is removed again, so that a refused run leaves nothing behind."""
+    try:
+        yield
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):
+                if folder.is_dir() and not any(folder.iterdir()):
+                    folder.rmdir()
+        raise
 
 
 def _nan_to_none(x: Any) -> Any:
@@ -161,7 +185,7 @@ def default_out_dir(name: str, plant: str, root: str | Path = "runs") -> Path:
             i += 1
             continue
         except OSError as exc:
-            raise OutputError(f"{candidate}: cannot create the folder: {_why(exc)}") from None
+            raise OutputError(f"{candidate}: cannot create the folder: {why(exc)}") from None
         return candidate
 
 
@@ -190,7 +214,7 @@ def clear_run_outputs(folder: Path) -> list[Path]:
             else:
                 continue
         except OSError as exc:
-            raise OutputError(f"--force: cannot remove {p}: {_why(exc)}") from None
+            raise OutputError(f"--force: cannot remove {p}: {why(exc)}") from None
         removed.append(p)
     return removed
 

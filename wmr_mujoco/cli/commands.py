@@ -44,7 +44,11 @@ def print_summary(summary: dict[str, Any], file: Any = None) -> None:
     file = file or sys.stdout
     width = max(len(label) for _, label in SUMMARY_ROWS)
     status = (
-        "DIVERGED: " + str(summary.get("divergence_reason")) if summary.get("diverged") else "ok"
+        "FAILED: " + str(summary["plugin_failure"])
+        if summary.get("plugin_failure")
+        else "DIVERGED: " + str(summary.get("divergence_reason"))
+        if summary.get("diverged")
+        else "ok"
     )
     print(
         f"{'scenario':<{width}}  {summary.get('scenario')} ({summary.get('plant')}, "
@@ -124,12 +128,13 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     _, _, text = config.read_table(args.scenario)
     if args.live:
         check_live_address(scn.output["live_host"], scn.output["live_port"])
+    created = not args.out or not outputs.exists(args.out)
     if args.out:
         lock = outputs.open_run_dir(args.out, force=args.force)
     else:
         lock = outputs.FolderLock(outputs.default_out_dir(scn.name, plant)).acquire()
     out = lock.folder
-    with lock:
+    with lock, outputs.removed_if_empty(out, created):
         if args.live:
             host, port = scn.output["live_host"], scn.output["live_port"]
             print(
@@ -164,6 +169,8 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
             raise
     print_summary(outcome.summary)
     print(f"outputs in {out}/")
+    if failure := outcome.summary.get("plugin_failure"):
+        print(f"wmr run: {failure}; the log and summary hold the steps before it", file=sys.stderr)
     if outcome.result.interrupted:
         print("interrupted: the log and summary hold the steps run so far", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -260,12 +267,16 @@ def existing_log(path: str) -> Path:
 def readable_log(path: str) -> Path:
     """``path`` as a complete, readable log of this project, or :class:`UserError`.
 
-    Reads the whole file once with the independent ``mcap`` reader, chunk CRCs checked, so
-    that a file cut short, a flipped bit or another program's MCAP is refused in one line
-    before any figure or comparison is computed.
+    Reads the whole file once with the independent ``mcap`` reader, chunk CRCs checked and
+    chunks decompressed in bounded memory (:func:`~wmr_mujoco.recording.reader.chunk_bytes`),
+    so that a file cut short, a flipped bit, a chunk that would decompress to gigabytes or
+    another program's MCAP is refused in one line before any figure or comparison is
+    computed.
     """
     from mcap.reader import make_reader
 
+    from wmr_mujoco.recording import LogError
+    from wmr_mujoco.recording.reader import iter_messages
     from wmr_mujoco.signals import STEP
 
     p = existing_log(path)
@@ -286,9 +297,12 @@ def readable_log(path: str) -> Path:
                 )
             if "scenario" not in {m.name for m in reader.iter_metadata()}:
                 raise UserError(f"{path}: not a wmr-mujoco log (no scenario in its metadata)")
-            n = sum(1 for _ in reader.iter_messages(topics=[step]))
+            ids = {cid for cid, c in summary.channels.items() if c.topic == step}
+            n = sum(1 for _ in iter_messages(f, summary, ids))
     except UserError:
         raise
+    except LogError as exc:  # what the bounded reader found wrong with the file
+        raise UserError(f"{path}: {exc}") from None
     except Exception as exc:  # any failure to read untrusted bytes is the file's
         text = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
         raise UserError(f"{path}: unreadable log ({text}); {hint}") from None
@@ -318,7 +332,6 @@ def cmd_recover(args: argparse.Namespace) -> int:
         raise UserError(f"-o {output}: is the log being recovered; write to another file")
     n = recover(log, output)
     if n == 0:
-        output.unlink(missing_ok=True)
         raise UserError(f"{log}: no message could be recovered; nothing written to {output}")
     print(f"wrote {output}: {n} messages recovered from {log}")
     return EXIT_OK

@@ -73,9 +73,10 @@ def _stop_gracefully(signum: int, frame: Any) -> None:
 def _bad_input_types() -> tuple[type[BaseException], ...]:
     # Imported here, not at the top: `wmr --help` need not load MuJoCo and numba.
     from wmr_mujoco.config import ScenarioError
+    from wmr_mujoco.control import PluginError
     from wmr_mujoco.recording import LogError
 
-    return (UserError, ScenarioError, OutputError, LogError, FileExistsError)
+    return (UserError, ScenarioError, OutputError, LogError, PluginError, FileExistsError)
 
 
 def _os_error_line(exc: OSError) -> str | None:

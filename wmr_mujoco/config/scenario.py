@@ -48,10 +48,13 @@ from wmr_mujoco.config.schema import (
     vector,
 )
 from wmr_mujoco.control import (
+    BUILTIN_CONTROLLERS,
     ControllerSpec,
     KinematicGains,
+    PluginError,
     TorqueGains,
     available_controllers,
+    plugin_factory,
 )
 from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.motor import MotorParams
@@ -347,6 +350,8 @@ def _checked_nominal(table: dict[str, Any]) -> RobotParams:
 
 
 def _checked_controller_type(table: dict[str, Any]) -> str:
+    """A controller this process can build: built in, or a plugin whose entry point loads
+    (its factory is called when the run is built)."""
     name = str(table["controller"]["type"])
     known = _controller_names()
     if name not in known:
@@ -355,6 +360,11 @@ def _checked_controller_type(table: dict[str, Any]) -> str:
             f"{sorted(known)} (plugins register under the entry-point group "
             f"'wmr_mujoco.controllers')"
         )
+    if name not in BUILTIN_CONTROLLERS:
+        try:
+            plugin_factory(name)
+        except PluginError as exc:
+            raise ScenarioError(str(exc)) from None
     return name
 
 

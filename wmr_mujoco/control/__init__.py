@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from wmr_mujoco.control.guard import GuardedController, PluginError, PluginFailure
 from wmr_mujoco.control.protocol import Controller, ControlOutput
 from wmr_mujoco.control.registry import (
     BUILTIN_CONTROLLERS,
@@ -13,6 +14,7 @@ from wmr_mujoco.control.registry import (
     TorqueGains,
     available_controllers,
     make_controller,
+    plugin_factory,
 )
 from wmr_mujoco.control.two_loop import (
     AdaptiveKinematicController,
@@ -32,13 +34,17 @@ __all__ = [
     "ControlOutput",
     "Controller",
     "ControllerSpec",
+    "GuardedController",
     "KinematicCommand",
     "KinematicGains",
+    "PluginError",
+    "PluginFailure",
     "TorqueGains",
     "TwoLoopConfig",
     "TwoLoopController",
     "TwoLoopState",
     "available_controllers",
     "make_controller",
+    "plugin_factory",
     "two_loop_step",
 ]

@@ -14,7 +14,10 @@ loop of eqs. 9-10:
 Third-party controllers register a factory under the entry-point group
 ``wmr_mujoco.controllers``; the factory is called as ``factory(spec)`` with a
 :class:`ControllerSpec` and must return an object satisfying
-:class:`~wmr_mujoco.control.protocol.Controller`.
+:class:`~wmr_mujoco.control.protocol.Controller`. A plugin is untrusted input: one that
+cannot be loaded or built is a :class:`~wmr_mujoco.control.guard.PluginError` naming it,
+and the controller it builds runs behind a
+:class:`~wmr_mujoco.control.guard.GuardedController`.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
 
+from wmr_mujoco.control.guard import GuardedController, PluginError, describe, raised
 from wmr_mujoco.control.protocol import Controller, Pair
 from wmr_mujoco.control.two_loop import TwoLoopConfig, TwoLoopController
 from wmr_mujoco.laws.codes import DHatLaw, Feedback, Realisation, TorqueLaw, names, parse
@@ -182,22 +186,67 @@ def available_controllers() -> dict[str, str]:
     return names_
 
 
+def plugin_factory(name: str) -> ControllerFactory | None:
+    """The factory of the plugin registered as ``name``, loaded; ``None`` if no installed
+    distribution registers that name.
+
+    Raises:
+        PluginError: the entry point cannot be loaded (its module is missing or fails to
+            import, it names no callable), naming the plugin and the entry point.
+    """
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name != name:
+            continue
+        try:
+            factory = ep.load()
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # SystemExit too: loading a plugin must not end us
+            raise PluginError(
+                f"controller.type: plugin {name!r} (entry point {ep.value}) cannot be "
+                f"loaded: its import {raised(exc)}"
+            ) from None
+        if not callable(factory):
+            raise PluginError(
+                f"controller.type: plugin {name!r} (entry point {ep.value}) is not a "
+                f"factory: it names {type(factory).__name__}, not a function"
+            )
+        return factory
+    return None
+
+
 def make_controller(spec: ControllerSpec) -> Controller:
-    """Build the controller named ``spec.type`` (built-in first, then entry points)."""
+    """Build the controller named ``spec.type`` (built-in first, then entry points); a
+    plugin's controller comes behind a :class:`~wmr_mujoco.control.guard.GuardedController`.
+
+    Raises:
+        ValueError: no controller of that name.
+        PluginError: the plugin cannot be loaded, its factory raises, or it returns
+            something that is not a :class:`Controller`.
+    """
     factory = BUILTIN_CONTROLLERS.get(spec.type)
-    if factory is None:
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name == spec.type:
-                factory = ep.load()
-                break
+    if factory is not None:
+        return factory(spec)
+    factory = plugin_factory(spec.type)
     if factory is None:
         raise ValueError(
             f"controller.type: unknown controller {spec.type!r}; "
             f"available: {sorted(available_controllers())}"
         )
-    controller = factory(spec)
+    try:
+        controller = factory(spec)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        raise PluginError(
+            f"controller.type: plugin {spec.type!r}: its factory {raised(exc)}"
+        ) from None
+    if isinstance(controller, TwoLoopController):
+        return controller  # one of ours, configured by the plugin: trusted, compiled
     if not isinstance(controller, Controller):
-        raise TypeError(
-            f"controller factory {spec.type!r} returned {controller!r}, not a Controller"
+        raise PluginError(
+            f"controller.type: plugin {spec.type!r}: its factory returned "
+            f"{describe(controller)}, not a controller (an object with name, reset, "
+            "compute and adaptive_state)"
         )
-    return controller
+    return GuardedController(controller, spec.type)

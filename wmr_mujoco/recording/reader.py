@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,11 +32,27 @@ from wmr_mujoco.recording.channels import CDR_LE, MESSAGE_ENCODING, NS
 from wmr_mujoco.recording.recorder import FORMAT
 from wmr_mujoco.signals import COLUMNS, SIGNALS, SPECS, WIDTH, Signals
 
-__all__ = ["LEGACY_FIELDS", "ChannelData", "Log", "LogError", "load"]
+__all__ = [
+    "LEGACY_FIELDS",
+    "MAX_CHUNK_BYTES",
+    "ChannelData",
+    "Log",
+    "LogError",
+    "chunk_bytes",
+    "chunk_records",
+    "iter_messages",
+    "load",
+]
 
 Array = NDArray[np.float64]
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LEGACY_FORMAT = "wmr-mcap/1"
+
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
+"""The most bytes one chunk of a log may decompress to. This project's logs write chunks
+of about 1 MiB (so do the mcap package's and Foxglove's writers); a chunk that claims more,
+or decompresses to more than it claims, is refused before its bytes are allocated: a
+254 kB file can otherwise hold a chunk that decompresses to gigabytes."""
 
 
 class LogError(ValueError):
@@ -230,12 +246,14 @@ def load(path: str | os.PathLike[str]) -> Log:
             counts[ch.topic] = counts.get(ch.topic, 0) + n
         try:
             if fmt == FORMAT:
-                channels = _cdr_channels(f, summary, _file_layout(metadata))
+                layout = _file_layout(metadata)
+                _check_encodings(summary, layout)
+                channels = _cdr_channels(f, summary, layout)
             else:
-                messages = _json_messages(reader, summary)
+                messages = _json_messages(f, summary)
                 channels = {t: _json_channel(t, *messages[t]) for t in messages}
-        except LogError:
-            raise
+        except LogError as exc:  # what is wrong with the file, said without its name
+            raise LogError(f"{path}: {exc}") from None
         except Exception as exc:
             raise LogError(f"{path}: unreadable messages ({type(exc).__name__}: {exc}); "
                            f"{hint}") from None  # fmt: skip
@@ -246,26 +264,60 @@ def load(path: str | os.PathLike[str]) -> Log:
 def _file_layout(metadata: Mapping[str, Mapping[str, str]]) -> dict[str, list[str]]:
     """The field paths of each per-step topic of the file, from its own signal table."""
     text = metadata.get("wmr.recording", {}).get("signals")
+    bad = "the signal table of its wmr.recording metadata record"
     if text is None:
         raise LogError("no signal table in the wmr.recording metadata record")
+    try:
+        table = json.loads(text)
+    except ValueError as exc:
+        raise LogError(f"{bad} is not JSON ({exc})") from None
+    if not isinstance(table, list) or not table:
+        raise LogError(f"{bad} is not a list of signals")
     layout: dict[str, list[str]] = {}
-    for s in json.loads(text):
-        comps = s["components"]
-        paths = [f"{s['name']}.{c}" for c in comps] if comps else [s["name"]]
-        layout.setdefault(s["topic"], []).extend(paths)
+    for i, s in enumerate(table):
+        name = s.get("name") if isinstance(s, dict) else None
+        comps = s.get("components") if isinstance(s, dict) else None
+        topic = s.get("topic") if isinstance(s, dict) else None
+        if not (
+            isinstance(name, str)
+            and isinstance(topic, str)
+            and isinstance(comps, list)
+            and all(isinstance(c, str) for c in comps)
+        ):
+            raise LogError(
+                f"{bad}: entry {i} is not {{name, components, topic}} of strings: {str(s)[:80]}"
+            )
+        paths = [f"{name}.{c}" for c in comps] if comps else [name]
+        layout.setdefault(topic, []).extend(paths)
     return layout
 
 
-def _json_messages(reader: Any, summary: Any) -> dict[str, tuple[str, list[int], list[bytes]]]:
+def _check_encodings(summary: Any, layout: Mapping[str, list[str]]) -> None:
+    """Every per-step channel the file's signal table names is in this format's encoding,
+    and there is one: a channel in another encoding would read as no steps at all."""
+    found = {ch.topic: ch.message_encoding for ch in summary.channels.values()}
+    for topic in layout:
+        if topic in found and found[topic] != MESSAGE_ENCODING:
+            raise LogError(
+                f"{topic}: message encoding {found[topic]!r}, but a {FORMAT} log writes its "
+                f"per-step channels as {MESSAGE_ENCODING!r}"
+            )
+    if not any(topic in found for topic in layout):
+        raise LogError("none of the per-step channels of its signal table is in the file")
+
+
+def _json_messages(f: Any, summary: Any) -> dict[str, tuple[str, list[int], list[bytes]]]:
     """Every message of the JSON format's channels: ``{topic: (schema, log times, data)}``."""
     out: dict[str, tuple[str, list[int], list[bytes]]] = {}
-    for ch in summary.channels.values():
+    topic_of: dict[int, str] = {}
+    for cid, ch in summary.channels.items():
         if ch.message_encoding == "json":
             schema = summary.schemas.get(ch.schema_id)
             out.setdefault(ch.topic, (schema.name if schema else "", [], []))
-    for _, channel, message in reader.iter_messages(topics=list(out), log_time_order=False):
-        out[channel.topic][1].append(message.log_time)
-        out[channel.topic][2].append(message.data)
+            topic_of[cid] = ch.topic
+    for cid, log_time, data in iter_messages(f, summary, topic_of):
+        out[topic_of[cid]][1].append(log_time)
+        out[topic_of[cid]][2].append(data)
     return out
 
 
@@ -289,18 +341,122 @@ def _record_dtype(size: int) -> np.dtype[np.void]:
     )  # fmt: skip
 
 
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
+def chunk_bytes(chunk: Any, *, where: str = "a chunk", limit: int = MAX_CHUNK_BYTES) -> bytes:
+    """The uncompressed bytes of an MCAP ``Chunk`` record, CRC checked, decompressed in
+    bounded memory.
+
+    Raises:
+        LogError: the chunk claims more than ``limit`` bytes (:data:`MAX_CHUNK_BYTES`),
+            decompresses to another size than it claims, fails its CRC, or uses a
+            compression this reader does not know. ``where`` names the chunk.
+    """
+    import io
+    import zlib
+
+    claim = _claim(chunk.uncompressed_size, where, limit)
+    compression = chunk.compression
     if compression == "":
-        return data
-    if compression == "zstd":
+        data = bytes(chunk.data)
+    elif compression == "zstd":
         import zstandard
 
-        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
-    if compression == "lz4":
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(
+                io.BytesIO(chunk.data), read_across_frames=True
+            ) as stream:
+                data = stream.read(claim + 1)
+        except zstandard.ZstdError as exc:
+            raise LogError(f"{where}: its zstd data do not decompress ({exc})") from None
+    elif compression == "lz4":
         import lz4.frame
 
-        return bytes(lz4.frame.decompress(data))
-    raise LogError(f"unknown chunk compression {compression!r}")
+        try:
+            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=claim + 1)
+        except RuntimeError as exc:
+            raise LogError(f"{where}: its lz4 data do not decompress ({exc})") from None
+    else:
+        raise LogError(f"{where}: unknown chunk compression {compression!r}")
+    if len(data) != claim:
+        more = "more" if len(data) > claim else f"{len(data):,} bytes, fewer"
+        raise LogError(f"{where} decompresses to {more} than the {claim:,} bytes it claims")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise LogError(f"{where} fails its CRC")
+    return data
+
+
+def _claim(size: int, where: str, limit: int = MAX_CHUNK_BYTES) -> int:
+    """``size``, the uncompressed size a chunk (or its index) claims, unless beyond ``limit``."""
+    if size > limit:
+        raise LogError(
+            f"{where} claims {size:,} bytes uncompressed, more than the {limit:,} bytes a "
+            "chunk may hold (refused unread)"
+        )
+    return int(size)
+
+
+def chunk_records(chunk: Any, *, where: str = "a chunk") -> list[Any]:
+    """The records inside a ``Chunk`` (schemas, channels, messages), decompressed by
+    :func:`chunk_bytes`, parsed by the mcap package."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
+
+    data = chunk_bytes(chunk, where=where)
+    plain = Chunk(
+        message_start_time=chunk.message_start_time,
+        message_end_time=chunk.message_end_time,
+        uncompressed_size=len(data),
+        uncompressed_crc=0,
+        compression="",
+        data=data,
+    )
+    return list(breakup_chunk(plain))
+
+
+def read_chunk(f: Any, offset: int) -> Any:
+    """The ``Chunk`` record at byte ``offset`` of ``f`` (from a chunk index)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+
+    f.seek(offset)
+    head = f.read(1 + 8)
+    if len(head) < 9 or head[0] != _CHUNK_OPCODE:
+        raise LogError(f"the chunk index points at byte {offset}, where no chunk starts")
+    return Chunk.read(ReadDataStream(f))
+
+
+_CHUNK_OPCODE = 0x06
+
+
+def iter_messages(
+    f: Any, summary: Any, channel_ids: Collection[int]
+) -> Iterator[tuple[int, int, bytes]]:
+    """``(channel id, log time, data)`` of every message of ``channel_ids`` in the MCAP
+    file ``f`` (file order), its chunks decompressed by :func:`chunk_bytes` (bounded, CRC
+    checked): through the chunk indexes of ``summary``, or reading the file front to back
+    when it has none."""
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import StreamReader
+
+    def inside(chunk: Any, where: str) -> Iterator[tuple[int, int, bytes]]:
+        for rec in chunk_records(chunk, where=where):
+            if isinstance(rec, Message) and rec.channel_id in channel_ids:
+                yield rec.channel_id, rec.log_time, rec.data
+
+    if summary.chunk_indexes:
+        for ci in summary.chunk_indexes:
+            offsets = ci.message_index_offsets
+            if offsets and not any(c in offsets for c in channel_ids):
+                continue
+            where = f"the chunk at byte {ci.chunk_start_offset}"
+            _claim(ci.uncompressed_size, where)
+            yield from inside(read_chunk(f, ci.chunk_start_offset), where)
+        return
+    f.seek(0)
+    for rec in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
+        if isinstance(rec, Chunk):
+            yield from inside(rec, "a chunk")
+        elif isinstance(rec, Message) and rec.channel_id in channel_ids:
+            yield rec.channel_id, rec.log_time, rec.data
 
 
 def _cdr_channels(f: Any, summary: Any, layout: Mapping[str, list[str]]) -> dict[str, ChannelData]:
@@ -311,11 +467,6 @@ def _cdr_channels(f: Any, summary: Any, layout: Mapping[str, list[str]]) -> dict
     numpy gathers their bytes at once: no Python per message. That is what keeps
     :func:`load` of a 60 s log well under a second.
     """
-    import zlib
-
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Chunk
-
     wanted = {cid: ch for cid, ch in summary.channels.items()
               if ch.topic in layout and ch.message_encoding == MESSAGE_ENCODING}  # fmt: skip
     dtypes = {cid: _cdr_dtype(len(layout[ch.topic])) for cid, ch in wanted.items()}
@@ -325,11 +476,9 @@ def _cdr_channels(f: Any, summary: Any, layout: Mapping[str, list[str]]) -> dict
         ids = [cid for cid in ci.message_index_offsets if cid in wanted]
         if not ids:
             continue
-        f.seek(ci.chunk_start_offset + 1 + 8)
-        chunk = Chunk.read(ReadDataStream(f))
-        data = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
-        if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-            raise LogError(f"the chunk at byte {ci.chunk_start_offset} fails its CRC")
+        where = f"the chunk at byte {ci.chunk_start_offset}"
+        _claim(ci.uncompressed_size, where)  # refused before the chunk is read
+        data = chunk_bytes(read_chunk(f, ci.chunk_start_offset), where=where)
         buf = np.frombuffer(data, dtype=np.uint8)
         for cid in ids:
             topic, size = wanted[cid].topic, dtypes[cid].itemsize

@@ -10,7 +10,9 @@ both run the same code and give the same numbers.
 
 A control period that is not a whole number of physics steps is an error, not a rounding.
 Divergence (a non-finite value, a MuJoCo warning, a tracking error or torque beyond a
-bound) stops the run with a reason instead of raising.
+bound) stops the run with a reason instead of raising; so does a plugin controller's
+failure (:class:`~wmr_mujoco.control.guard.PluginFailure`), whose line the summary keeps
+as ``plugin_failure``.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from wmr_mujoco.control.guard import PluginFailure
 from wmr_mujoco.control.protocol import Controller
 from wmr_mujoco.control.two_loop import TwoLoopController
 from wmr_mujoco.disturbances import Disturbance, table, table_block
@@ -219,13 +222,18 @@ def simulate(
         bar = _progress_bar(progress, n_steps, plant.name)
         code, k = Stop.OK, 0
         stopped: RecorderError | None = None
+        failed: PluginFailure | None = None
         wall0 = _time.perf_counter()
         try:
             while k < n_steps and interrupt() is None:
                 if k:
                     args = chunk(k, state)
                 out = args[-1]
-                done, code, state = steps(*args)
+                try:
+                    done, code, state = steps(*args)
+                except PluginFailure as exc:  # a plugin's failure ends the run as failed:
+                    failed = exc  # the rows of the steps before the one it failed at stay
+                    done = min(max(exc.step - k, 0), len(out))
                 block = out[:done]
                 if done:
                     last_row[:] = block[-1]
@@ -239,7 +247,7 @@ def simulate(
                 k += done
                 if bar is not None:
                     bar.update(done)
-                if code != Stop.OK:
+                if code != Stop.OK or failed is not None:
                     break
         finally:
             if bar is not None:
@@ -247,13 +255,15 @@ def simulate(
             if use_compiled and built_in is not None:
                 built_in.state = state
         interrupted = stopped is not None or (
-            interrupt() is not None and code == Stop.OK and k < n_steps
+            interrupt() is not None and code == Stop.OK and failed is None and k < n_steps
         )
         if stopped is not None:
             code = Stop.OK
     wall = _time.perf_counter() - wall0
-    diverged = code != Stop.OK
-    reason = _reason(code, last_row, plant, options) if diverged else None
+    diverged = code != Stop.OK or failed is not None
+    reason = _reason(code, last_row, plant, options) if code != Stop.OK else None
+    if failed is not None:
+        reason = str(failed)
     summary = {
         "plant": plant.name,
         "duration_s": metrics.n * control_dt,
@@ -265,6 +275,7 @@ def simulate(
             complete=not (diverged or interrupted),
             wall_time_s=wall,
         ),
+        **({"plugin_failure": str(failed)} if failed is not None else {}),
     }
     signals = Signals(rows[:k]) if keep_signals else None
     if interrupted:

@@ -359,15 +359,23 @@ class ResultStore:
         return {int(i): str(rid) for i, rid in self._conn.execute("SELECT idx, run_id FROM runs")}
 
     def record(self, plan: RunPlan, result: RunResult, attempts: int) -> dict[str, Any]:
-        """Insert one finished run (one transaction) and return the row as stored."""
+        """Insert one finished run (one transaction) and return the row as stored.
+
+        A run that a controller plugin's failure ended (its summary's ``plugin_failure``)
+        did not diverge: it is recorded as ``error``, with that line as its ``error`` and the
+        metrics of the steps it ran.
+        """
         if result.status not in STATUSES:
             raise ValueError(f"run {plan.run_id}: {result.status!r} is not a result")
+        status, error = result.status, result.error
+        if failure := result.summary.get("plugin_failure"):
+            status, error = "error", str(failure)
         row: dict[str, Any] = {
             "run_id": plan.run_id,
             "idx": plan.index,
             "seed": plan.seed,
-            "status": result.status,
-            "error": result.error,
+            "status": status,
+            "error": error,
             "attempts": attempts,
             "finished_utc": _now(),
             **{k: _scalar(v) for k, v in plan.overrides.items()},

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -114,3 +115,30 @@ def mcap_check() -> str | None:
     """The path of shared/tools/mcap-check's script if .ci/run installed it, else None."""
     checker = os.environ.get("WMR_MCAP_CHECK")
     return checker if checker and shutil.which("node") else None
+
+
+# --- file systems ------------------------------------------------------------------
+
+
+@pytest.fixture
+def tmpfs(tmp_path: Path) -> Iterator[object]:
+    """``mount(size, readonly=False) -> Path``: a real tmpfs, unmounted afterwards; the test is
+    skipped (with the reason) where this process may not mount."""
+    mounted: list[Path] = []
+
+    def mount(size: str, *, readonly: bool = False) -> Path:
+        point = tmp_path / f"mnt{len(mounted)}"
+        point.mkdir()
+        opts = f"size={size}" + (",ro" if readonly else "")
+        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(point)],
+                              capture_output=True, text=True, check=False)  # fmt: skip
+        if proc.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
+        mounted.append(point)
+        return point
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    yield mount
+    for point in mounted:
+        subprocess.run(["umount", "-l", str(point)], check=False)

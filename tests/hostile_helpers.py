@@ -223,7 +223,7 @@ def zip_bomb_log(
         Statistics,
     )
 
-    compressor = zstandard.ZstdCompressor(level=19).compressobj()
+    compressor = zstandard.ZstdCompressor(level=3).compressobj()
     block, left, parts = b"\0" * (1 << 20), uncompressed, []
     while left > 0:  # streamed: the zeros are never held whole
         parts.append(compressor.compress(block[: min(left, len(block))]))

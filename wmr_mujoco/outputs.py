@@ -17,6 +17,7 @@ import json
 import math
 import os
 import shutil
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -59,6 +60,26 @@ def _probe(folder: Path, label: str) -> None:
     probe.unlink()
 
 
+def special_kind(path: str | os.PathLike[str]) -> str | None:
+    """What ``path`` is when it is neither a regular file nor a folder (``a FIFO (named
+    pipe)``, ``a character device``...), following links; ``None`` otherwise (missing too).
+    Such a file is never opened: a FIFO blocks its opener until someone writes or reads
+    the other end, a device can stream for ever."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    for test, what in (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return what
+    return None
+
+
 def prepare_dir(
     path: str | os.PathLike[str], *, what: str = "--out", label: str | None = None
 ) -> Path:
@@ -71,7 +92,8 @@ def prepare_dir(
     label = label or f"{what} {folder}"
     try:
         if folder.exists() and not folder.is_dir():
-            raise OutputError(f"{label}: is a file, not a folder")
+            kind = special_kind(folder) or "a file"
+            raise OutputError(f"{label}: is {kind}, not a folder")
         folder.mkdir(parents=True, exist_ok=True)
     except FileExistsError:  # a parent is a file
         raise OutputError(f"{label}: a parent of the folder is a file") from None
@@ -94,6 +116,8 @@ def prepare_file(path: str | os.PathLike[str], *, what: str = "-o") -> Path:
             raise OutputError(f"{what} {file}: {why(OSError(errno.ENAMETOOLONG, ''))}")
         if file.is_dir():
             raise OutputError(f"{what} {file}: is a folder; give a file name")
+        if (kind := special_kind(file)) is not None:
+            raise OutputError(f"{what} {file}: is {kind}, not a regular file; give a file name")
         exists = file.exists()
     except OSError as exc:
         raise OutputError(f"{what} {file}: {why(exc)}") from None
@@ -109,8 +133,16 @@ def write_json(path: Path, data: Any) -> None:
     Raises:
         OutputError: the file cannot be written (the previous file, if any, is kept).
     """
+    write_text(path, json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n")
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a text file atomically (a dot-name renamed into place); ``path``.
+
+    Raises:
+        OutputError: the file cannot be written (the previous file, if any, is kept).
+    """
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    text = json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n"
     try:
         tmp.write_text(text, "utf-8")
         tmp.replace(path)
@@ -118,6 +150,29 @@ def write_json(path: Path, data: Any) -> None:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise OutputError(f"{path}: cannot write: {why(exc)}") from None
+    return path
+
+
+def save_figure(fig: Any, path: Path, **options: Any) -> Path:
+    """``fig.savefig`` as a PNG made under a dot-name and renamed into place, so that a
+    full disk or a Ctrl-C never leaves half an image; ``path``.
+
+    Raises:
+        OutputError: the file cannot be written (the previous file, if any, is kept).
+    """
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        fig.savefig(tmp, format="png", **options)
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise OutputError(f"{path}: cannot write: {why(exc)}") from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return path
 
 
 @contextlib.contextmanager

@@ -177,30 +177,6 @@ def test_a_live_port_in_use_is_refused_before_the_run(tmp_path: Path):
 
 
 # ------------------------------------------------------------------ 3. outputs
-@pytest.fixture
-def tmpfs(tmp_path: Path) -> Iterator[object]:
-    """``mount(size, readonly=False) -> Path``: a real tmpfs, unmounted afterwards; the test is
-    skipped (with the reason) where this process may not mount."""
-    mounted: list[Path] = []
-
-    def mount(size: str, *, readonly: bool = False) -> Path:
-        point = tmp_path / f"mnt{len(mounted)}"
-        point.mkdir()
-        opts = f"size={size}" + (",ro" if readonly else "")
-        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(point)],
-                              capture_output=True, text=True, check=False)  # fmt: skip
-        if proc.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
-        mounted.append(point)
-        return point
-
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    yield mount
-    for point in mounted:
-        subprocess.run(["umount", "-l", str(point)], check=False)
-
-
 @pytest.mark.parametrize(
     ("args", "needles"),
     [

@@ -72,16 +72,16 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from wmr_mujoco.analysis.figures import stacked_figure
-from wmr_mujoco.config import Scenario, from_table
+from wmr_mujoco.config import Scenario, ScenarioError, from_table
 from wmr_mujoco.laws.dynamics import Coefficients, acceleration, e1
 from wmr_mujoco.laws.dynamics import uncertainty as eq17_uncertainty
 from wmr_mujoco.laws.scalar import wrap_angle
 from wmr_mujoco.model.payload import Payload
 from wmr_mujoco.names import DYNAMIC_MODELS, DynamicModel
-from wmr_mujoco.outputs import write_json
-from wmr_mujoco.params import RobotParams
+from wmr_mujoco.outputs import save_figure, write_json
+from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.analytic import integrate, payload_coefficients
-from wmr_mujoco.recording import Log, load
+from wmr_mujoco.recording import Log, LogError, load
 from wmr_mujoco.runner import build_disturbance
 from wmr_mujoco.runner import run as run_scenario
 from wmr_mujoco.signals import Signals
@@ -194,22 +194,42 @@ def logged_run(log_or_path: Log | str | os.PathLike[str]) -> LoggedRun:
     """Read a log and the resolved scenario stored in it.
 
     Raises:
-        ValueError: the log holds no resolved scenario, or its ``robot`` metadata record
-            disagrees with the scenario (a log that does not explain itself).
+        LogError: the log holds no resolved scenario, one that does not parse or is not
+            valid, or its ``robot`` metadata record disagrees with the scenario (a log that
+            does not explain itself); the message names the file.
     """
     log = log_or_path if isinstance(log_or_path, Log) else load(log_or_path)
     meta = log.metadata.get("scenario", {})
     text = meta.get("toml")
+    where = "the scenario metadata record's toml"
     if text is None and "scenario.resolved.toml" in log.attachments:
-        text = log.attachments["scenario.resolved.toml"].decode("utf-8")
+        where = "the attachment scenario.resolved.toml"
+        try:
+            text = log.attachments["scenario.resolved.toml"].decode("utf-8")
+        except UnicodeDecodeError:
+            raise LogError(f"{log.path}: {where} is not UTF-8 text") from None
     if text is None:
-        raise ValueError(f"{log.path}: no resolved scenario in the log's metadata")
-    scn = from_table(tomllib.loads(text), name=meta.get("name", log.path.stem))
+        raise LogError(f"{log.path}: no resolved scenario in the log's metadata")
+    try:
+        scn = from_table(tomllib.loads(text), name=meta.get("name", log.path.stem))
+    except tomllib.TOMLDecodeError as exc:
+        raise LogError(f"{log.path}: {where} is not TOML ({exc})") from None
+    except RecursionError:
+        raise LogError(f"{log.path}: {where} nests tables too deep") from None
+    except ScenarioError as exc:
+        raise LogError(f"{log.path}: {where} is not a valid scenario: {exc}") from None
     robot_meta = log.metadata.get("robot", {})
     for key, value in robot_meta.items():
-        logged = float(value)
+        if key not in FIELDS:
+            raise LogError(f"{log.path}: robot metadata record: unknown parameter {key!r}")
+        try:
+            logged = float(value)
+        except ValueError:
+            raise LogError(
+                f"{log.path}: robot metadata record: {key} = {value[:40]!r} is not a number"
+            ) from None
         if not math.isclose(logged, getattr(scn.robot, key), rel_tol=1e-12, abs_tol=0.0):
-            raise ValueError(
+            raise LogError(
                 f"{log.path}: robot.{key} = {logged} in the metadata but "
                 f"{getattr(scn.robot, key)} in the resolved scenario"
             )
@@ -645,8 +665,7 @@ def _plot_residual(path: Path, t: Array, series: tuple[Array, ...], model: str, 
         ax.set_ylabel(f"residual {sym}")
         ax.set_yscale("symlog", linthresh=1e-4)
     axes[-1].set_xlabel("time (s)")
-    fig.savefig(path, format="png")
-    return path
+    return save_figure(fig, path)
 
 
 def _plot_drift(path: Path, drift: Mapping[str, Any], name: str) -> Path:
@@ -667,8 +686,7 @@ def _plot_drift(path: Path, drift: Mapping[str, Any], name: str) -> Path:
         ax.set_ylabel(label)
     axes[0].legend(loc="best", fontsize=7, ncol=3)
     axes[-1].set_xlabel("window length (s)")
-    fig.savefig(path, format="png")
-    return path
+    return save_figure(fig, path)
 
 
 def _plot_closed_loop(
@@ -696,8 +714,7 @@ def _plot_closed_loop(
     ax2.legend(loc="best", fontsize=8)
     ax2.grid(True, alpha=0.3)
     fig.suptitle(f"{name}: analytic plant against the log")
-    fig.savefig(path, format="png")
-    return path
+    return save_figure(fig, path)
 
 
 def _plot_validity(path: Path, report: Mapping[str, Any], name: str) -> Path:
@@ -728,8 +745,7 @@ def _plot_validity(path: Path, report: Mapping[str, Any], name: str) -> Path:
     ax.set_ylabel("Pc distance (m)")
     ax.set_xlabel("time (s); shaded: a wheel slips")
     ax.legend(loc="upper left", fontsize=8)
-    fig.savefig(path, format="png")
-    return path
+    return save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------- entry point

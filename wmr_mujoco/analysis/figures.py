@@ -31,8 +31,9 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from wmr_mujoco.interrupts import usable_cpus
+from wmr_mujoco.outputs import save_figure
 from wmr_mujoco.plotter import map_forked
-from wmr_mujoco.recording import REFERENCE_RGBA, TRAVELLED_RGBA, Log, load
+from wmr_mujoco.recording import REFERENCE_RGBA, TRAVELLED_RGBA, Log, LogError, load
 
 __all__ = ["FIGURE_FILES", "plot_run"]
 
@@ -91,8 +92,7 @@ def _legend(ax: Axes) -> None:
 
 def _save(fig: Figure, path: Path) -> Path:
     # zlib level 1: a tenth larger files than the default 6, written noticeably sooner.
-    fig.savefig(path, format="png", pil_kwargs={"compress_level": 1})
-    return path
+    return save_figure(fig, path, pil_kwargs={"compress_level": 1})
 
 
 def _title(log: Log, title: str | None) -> str:
@@ -104,7 +104,15 @@ def _title(log: Log, title: str | None) -> str:
 
 def _true_d(log: Log) -> float | None:
     text = log.metadata.get("wmr.recording", {}).get("d_m")
-    return None if text is None else float(json.loads(text))
+    if text is None:
+        return None
+    try:
+        d = float(json.loads(text))
+    except (ValueError, TypeError):
+        raise LogError(
+            f"{log.path}: wmr.recording metadata record: d_m = {text[:40]!r} is not a number"
+        ) from None
+    return d
 
 
 Signals = Mapping[str, NDArray[np.float64]]

@@ -54,7 +54,7 @@ from wmr_mujoco.analysis.claims import (
 )
 from wmr_mujoco.analysis.figures import plot_run, stacked_figure
 from wmr_mujoco.names import PLANTS
-from wmr_mujoco.outputs import write_json
+from wmr_mujoco.outputs import save_figure, write_json, write_text
 
 __all__ = ["CASES", "PLANTS", "Case", "fit_sinusoid", "reproduce"]
 
@@ -87,7 +87,7 @@ def _figures(runs: Sequence[CaseRun], out: Path, duration: float) -> dict[str, P
         axes[col].set_title("whole run" if col == 0 else f"last {duration - zoom:g} s")
     axes[1].legend(loc="best", fontsize=7)
     files["torques"] = out / "torques_cases.png"
-    fig.savefig(files["torques"], format="png")
+    save_figure(fig, files["torques"])
 
     # Disturbance and its estimate (figs. 5 and 8), zoomed on the last 5 s.
     fig, axes = _fig(2, f"MuJoCo: tau_d and its estimate (eq. 23), last {duration - zoom:g} s", 6.5)
@@ -119,7 +119,7 @@ def _figures(runs: Sequence[CaseRun], out: Path, duration: float) -> dict[str, P
     axes[0].legend(loc="upper right", fontsize=7, ncol=3)
     axes[-1].set_xlabel("time (s)")
     files["disturbance"] = out / "disturbance_cases.png"
-    fig.savefig(files["disturbance"], format="png")
+    save_figure(fig, files["disturbance"])
 
     # Position error of every run, log scale: convergence or a floor?
     fig, axes = _fig(1, "distance of Pc to the reference, every run", 4.5)
@@ -143,7 +143,7 @@ def _figures(runs: Sequence[CaseRun], out: Path, duration: float) -> dict[str, P
     axes[0].set(xlabel="time (s)", ylabel="|(x, y) - (x_r, y_r)| (m)")
     axes[0].legend(loc="best", fontsize=7, ncol=2)
     files["position_error"] = out / "position_error_cases.png"
-    fig.savefig(files["position_error"], format="png")
+    save_figure(fig, files["position_error"])
 
     # Tracking errors e1, e2, e3 of every MuJoCo run (figs. 3b-d, 7b-d).
     fig, axes = _fig(3, "MuJoCo: tracking errors (eq. 5), every case", 7.0)
@@ -155,7 +155,7 @@ def _figures(runs: Sequence[CaseRun], out: Path, duration: float) -> dict[str, P
     axes[0].legend(loc="best", fontsize=7, ncol=5)
     axes[-1].set_xlabel("time (s)")
     files["errors"] = out / "errors_cases.png"
-    fig.savefig(files["errors"], format="png")
+    save_figure(fig, files["errors"])
 
     # d_hat (eq. 10) of every run.
     fig, axes = _fig(1, "estimate d_hat (eq. 10), every run", 4.0)
@@ -176,7 +176,7 @@ def _figures(runs: Sequence[CaseRun], out: Path, duration: float) -> dict[str, P
     axes[0].set(xlabel="time (s)", ylabel="d_hat (m)")
     axes[0].legend(loc="best", fontsize=7, ncol=2)
     files["d_hat"] = out / "d_hat_cases.png"
-    fig.savefig(files["d_hat"], format="png")
+    save_figure(fig, files["d_hat"])
     return files
 
 
@@ -678,7 +678,7 @@ def reproduce(out_dir: Path, *, echo: bool = False, duration: float | None = Non
         command = " ".join(["wmr", *sys.argv[1:]])
     analysis["command"] = command
     report = out / "REPORT.md"
-    report.write_text(_report(out, runs, analysis, figures, dur, command), encoding="utf-8")
+    write_text(report, _report(out, runs, analysis, figures, dur, command))
     write_json(out / "reproduce.json", analysis)
     if echo:
         for claim, verdict in analysis["verdicts"].items():

@@ -195,12 +195,14 @@ def cmd_model(args: argparse.Namespace) -> int:
     scn = config.from_table({}).with_overrides(sets)
     output = outputs.prepare_file(args.output)
     caster, wheel = scn.caster, scn.wheel
-    model_mod.write_model(output, scn.robot, caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    xml = model_mod.to_xml(scn.robot, caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    import mujoco
+
+    mujoco.MjModel.from_xml_string(xml)  # it compiles: checked before anything is written
+    outputs.write_text(output, xml)  # whole or not at all
     p = scn.robot
     print(f"wrote {output} (caster={caster}, wheel={wheel})")
     rows = [("m = m_c + 2 m_w (kg)", p.m), ("I about P0 (kg m^2), eq. 2", p.I)]
-    import mujoco
-
     m = mujoco.MjModel.from_xml_path(str(output))
     total, yaw = model_mod.mass_properties(m)
     print(f"{'quantity':<30} {'eq. 2':>12} {'MuJoCo':>12}")
@@ -234,10 +236,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_layout(args: argparse.Namespace) -> int:
     from wmr_mujoco import outputs
-    from wmr_mujoco.recording import write_layout
+    from wmr_mujoco.recording import layout_text
 
     output = outputs.prepare_file(args.output)
-    write_layout(output)
+    if output.exists():
+        raise UserError(f"-o {output}: exists already; refusing to overwrite it")
+    outputs.write_text(output, layout_text())  # whole or not at all
     print(f"wrote {output}")
     return EXIT_OK
 
@@ -247,10 +251,14 @@ def existing_log(path: str) -> Path:
 
     These are the checks that need no reader; the reader's own (``LogError``) follow.
     """
+    from wmr_mujoco import outputs
+
     p = Path(path)
     try:
         if not p.exists():
             raise UserError(f"{path}: file not found")
+        if (kind := outputs.special_kind(p)) is not None:
+            raise UserError(f"{path}: is {kind}, not a log file")
         if not p.is_file():
             raise UserError(f"{path}: not a file")
         with p.open("rb") as f:

@@ -16,17 +16,20 @@ Nothing else prints a traceback: every exception ends here.
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import errno
 import importlib
 import os
 import select
 import signal
+import sqlite3
 import sys
 import tempfile
 import traceback
 from collections.abc import Callable, Sequence
 from contextlib import ExitStack
+from pathlib import Path
 from typing import Any
 
 from wmr_mujoco.cli.commands import COMMANDS, EARLY, IMPORTS
@@ -39,7 +42,7 @@ from wmr_mujoco.cli.errors import (
 )
 from wmr_mujoco.cli.parser import build_parser
 from wmr_mujoco.interrupts import HELD, begin_process, deferred_interrupts, stop_on_first
-from wmr_mujoco.outputs import OutputError
+from wmr_mujoco.outputs import OutputError, disk_full
 
 # OSErrors that say an output cannot be written (or an input read): the user's to fix.
 _OUTPUT_ERRNOS = frozenset(
@@ -172,6 +175,7 @@ def _settle() -> None:
 def _main(argv: list[str], on_stop: Callable[[int, Any], None]) -> int:
     """Run the command of ``argv``; SIGTERM and SIGHUP go to ``on_stop`` meanwhile."""
     prefix = "wmr"
+    args: argparse.Namespace | None = None
     try:
         args = build_parser().parse_args(argv)  # a usage error exits 2 with argparse's message
         prefix = f"wmr {args.command}"
@@ -209,20 +213,59 @@ def _main(argv: list[str], on_stop: Callable[[int, Any], None]) -> int:
         if isinstance(exc, OSError) and (line := _os_error_line(exc)) is not None:
             print(f"{prefix}: error: {one_line(line)}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        if (line := _no_space_line(exc, args)) is not None:
+            print(f"{prefix}: error: {one_line(line)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         return _internal_error(prefix, exc, argv)
+
+
+def _chain(exc: BaseException) -> list[BaseException]:
+    """``exc`` and the exceptions it was raised from or during, each once."""
+    seen: list[BaseException] = []
+    cause: BaseException | None = exc
+    while cause is not None and all(cause is not e for e in seen):
+        seen.append(cause)
+        cause = cause.__cause__ or cause.__context__
+    return seen
+
+
+def _output_of(args: argparse.Namespace | None) -> Path | None:
+    """Where the command writes: ``--out DIR`` or ``-o FILE`` (``None``: not said)."""
+    for name in ("out", "output"):
+        value = getattr(args, name, None)
+        if value:
+            return Path(value)
+    return None
+
+
+def _no_space_line(exc: BaseException, args: argparse.Namespace | None) -> str | None:
+    """The one line for a command that a full disk stopped, or ``None`` if none did.
+
+    A full disk surfaces as whatever failed first: an OSError without a file name (a
+    write), SQLite's "database or disk is full", a library's own error around either;
+    when the exception does not say, the file system of the command's output does.
+    """
+    said = any(
+        (isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT))
+        or (isinstance(e, sqlite3.Error) and "disk is full" in str(e))
+        for e in _chain(exc)
+    )
+    out = _output_of(args)
+    if not said:
+        folder = out if out is not None and out.is_dir() else out.parent if out else None
+        if folder is None or not disk_full(folder):
+            return None
+    where = f"{'--out' if getattr(args, 'out', None) else '-o'} {out}" if out else "the output"
+    line = f"{where}: no space left on the device; what was written before is kept"
+    if getattr(args, "command", None) in ("batch", "tune", "stress"):
+        return line + " (make room, then complete it: the same command plus --resume)"
+    return line + " (make room, then run the command again)"
 
 
 def _caused_by_interrupt(exc: BaseException) -> bool:
     """Whether a Ctrl-C is what raised ``exc``: a library that wraps the KeyboardInterrupt
     (an extension module's import turns it into ImportError) leaves it in the chain."""
-    seen: set[int] = set()
-    cause: BaseException | None = exc
-    while cause is not None and id(cause) not in seen:
-        if isinstance(cause, KeyboardInterrupt):
-            return True
-        seen.add(id(cause))
-        cause = cause.__cause__ or cause.__context__
-    return False
+    return any(isinstance(e, KeyboardInterrupt) for e in _chain(exc))
 
 
 def _internal_error(prefix: str, exc: BaseException, argv: Sequence[str]) -> int:

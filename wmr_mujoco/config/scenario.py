@@ -56,6 +56,7 @@ from wmr_mujoco.control import (
     available_controllers,
     plugin_factory,
 )
+from wmr_mujoco.outputs import special_kind
 from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.motor import MotorParams
 from wmr_mujoco.sim import SensorOptions, SimOptions, whole_multiple
@@ -786,8 +787,11 @@ def read_table(source: str) -> tuple[dict[str, Any], str, str]:
             hint = difflib.get_close_matches(source, bundled_names(), n=1)
             extra = f"; did you mean {hint[0]!r}?" if hint else f"; bundled: {bundled_names()}"
             raise ScenarioError(f"{show(source)}: no such bundled scenario or file{extra}")
+        if (kind := special_kind(path)) is not None:
+            raise ScenarioError(f"{show(source)}: is {kind}, not a scenario file")
         if not path.is_file():
-            raise ScenarioError(f"{show(source)}: file not found")
+            what = "a folder, not a scenario file" if path.is_dir() else "file not found"
+            raise ScenarioError(f"{show(source)}: {what}")
         try:
             size = path.stat().st_size
             if size > limits_mod.MAX_SCENARIO_BYTES:

@@ -33,7 +33,7 @@ import numpy as np
 
 from wmr_mujoco.config import ScenarioError, load
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
-from wmr_mujoco.outputs import write_json
+from wmr_mujoco.outputs import save_figure, write_json, write_text
 from wmr_mujoco.sweep import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BatchOptions, run_batch
 from wmr_mujoco.sweep.plan import parse_vary, plan_runs
 from wmr_mujoco.sweep.store import ResultStore
@@ -412,7 +412,7 @@ def figure_names() -> list[str]:
 def write_report(report: dict[str, Any], out: Path) -> list[Path]:
     """``STRESS.md``, ``stress.json`` and the heat maps into ``out``; the paths."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "STRESS.md").write_text(markdown(report), encoding="utf-8")
+    write_text(out / "STRESS.md", markdown(report))
     write_json(out / "stress.json", report)
     files = [out / "STRESS.md", out / "stress.json"]
     for metric, label, unit in METRICS:
@@ -488,8 +488,7 @@ def _heatmaps(report: Mapping[str, Any], path: Path, metric: str | None, label: 
         + "; severity grows to the right",
         fontsize=9,
     )
-    fig.savefig(path, dpi=100)
-    return path
+    return save_figure(fig, path, dpi=100)
 
 
 __all__ = [

@@ -46,7 +46,7 @@ from wmr_mujoco.analysis.claims import (
     verdict_tracking,
 )
 from wmr_mujoco.analysis.report import fmt_value as _f
-from wmr_mujoco.outputs import write_json
+from wmr_mujoco.outputs import save_figure, write_json, write_text
 from wmr_mujoco.sweep.plan import get_dotted, run_seed
 from wmr_mujoco.sweep.report import export_csv
 from wmr_mujoco.sweep.space import TERMS, plant_label
@@ -185,8 +185,7 @@ def plot_history(
     title = study.objectives[0].text
     ax.set_title(title if len(title) < 90 else title[:87] + "...", fontsize=8)
     ax.legend(loc="best", fontsize=8)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def pareto_mask(x: Sequence[float], y: Sequence[float]) -> list[bool]:
@@ -255,8 +254,7 @@ def plot_pareto(
         else:
             ax.text(0.5, 0.5, "no feasible trial", ha="center", transform=ax.transAxes)
     fig.suptitle(f"wmr tune: trade-offs over {len(ok)} feasible trials", fontsize=10)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def _log_ticks(axis: Any) -> None:
@@ -289,8 +287,7 @@ def write_best(study: Study, best: TrialResult, path: Path) -> Path:
         "# Every other key is the study's scenario, resolved; a plant of the set is "
         "`wmr run best.toml --set KEY=VALUE ...`.",
     ]
-    path.write_text("\n".join(head) + "\n" + scn.to_toml(), encoding="utf-8")
-    return path
+    return write_text(path, "\n".join(head) + "\n" + scn.to_toml())
 
 
 # --------------------------------------------------------------------------- validation
@@ -457,7 +454,7 @@ def write_report(
     }
     write_json(out / "report.json", data)
     text = _markdown(study, trials, best, sets, held, data)
-    (out / "REPORT.md").write_text(text, encoding="utf-8")
+    write_text(out / "REPORT.md", text)
     return [out / "REPORT.md", out / "report.json", fig]
 
 
@@ -505,8 +502,7 @@ def plot_estimate(sets: Mapping[str, Validation], path: Path) -> Path:
             break
     axes[-1].set_xlabel("time (s)")
     fig.suptitle("right wheel: tau_d and its estimate (eq. 23), last seconds", fontsize=10)
-    fig.savefig(path, dpi=100)
-    return path
+    return save_figure(fig, path, dpi=100)
 
 
 def _markdown(

@@ -1,5 +1,8 @@
 """Ctrl-C (and SIGTERM, SIGHUP) taken at a safe point instead of wherever it lands.
 
+A signal the process was started ignoring stays ignored (:func:`ignored`): ``nohup wmr
+run ...`` survives the hang-up, a script's background job the terminal's Ctrl-C.
+
 Python raises ``KeyboardInterrupt`` between any two bytecodes, and much of numba's
 machinery around a compiled call is Python (argument typing, cache loading, boxing the
 NamedTuples the step loop returns): an interrupt raised in there leaves numba's state half
@@ -38,6 +41,14 @@ _stopping = [False]
 """Whether a :data:`HELD` signal has been taken (noted in a :func:`held_interrupts` block,
 or raised by :func:`stop_on_first`): the process is stopping, and :func:`stop_on_first`
 drops the ones that follow."""
+
+
+def ignored(signum: int) -> bool:
+    """Whether this process ignores ``signum`` (``SIG_IGN``): inherited (``nohup`` ignores
+    SIGHUP, a shell starts a script's background job ignoring SIGINT) or set for a child
+    (:func:`child_signals`). Nothing here replaces an ignored signal's disposition: the
+    user asked for the process to survive it."""
+    return signal.getsignal(signum) == signal.SIG_IGN
 
 
 def stop_on_first(signum: int, frame: Any) -> None:
@@ -91,7 +102,7 @@ def held_interrupts() -> Iterator[Callable[[], int | None]]:
         _stopping[0] = True
         noted.append(signum)
 
-    previous = {s: signal.signal(s, note) for s in HELD}
+    previous = {s: signal.signal(s, note) for s in HELD if not ignored(s)}
     _held.append(noted)
     try:
         yield lambda: noted[0] if noted else None
@@ -117,7 +128,11 @@ def deferred_interrupts() -> Iterator[None]:
         yield
         return
     pending: list[int] = []
-    previous = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in HELD}
+    previous = {
+        s: signal.signal(s, lambda signum, frame: pending.append(signum))
+        for s in HELD
+        if not ignored(s)
+    }
     try:
         yield
     finally:

@@ -143,6 +143,8 @@ def write_text(path: Path, text: str) -> Path:
         OutputError: the file cannot be written (the previous file, if any, is kept).
     """
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    # A file name of any bytes in the text (a report names its folder) is written as \xNN.
+    text = text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     try:
         tmp.write_text(text, "utf-8")
         tmp.replace(path)

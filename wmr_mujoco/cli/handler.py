@@ -19,16 +19,19 @@ from __future__ import annotations
 import argparse
 import datetime
 import errno
+import functools
 import importlib
 import os
+import re
 import select
 import signal
 import sqlite3
 import sys
 import tempfile
 import traceback
-from collections.abc import Callable, Sequence
-from contextlib import ExitStack
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +44,13 @@ from wmr_mujoco.cli.errors import (
     UserError,
 )
 from wmr_mujoco.cli.parser import build_parser
-from wmr_mujoco.interrupts import HELD, begin_process, deferred_interrupts, stop_on_first
+from wmr_mujoco.interrupts import (
+    HELD,
+    begin_process,
+    deferred_interrupts,
+    ignored,
+    stop_on_first,
+)
 from wmr_mujoco.outputs import OutputError, disk_full
 
 # OSErrors that say an output cannot be written (or an input read): the user's to fix.
@@ -105,7 +114,9 @@ def save_traceback(exc: BaseException, argv: Sequence[str]) -> str | None:
     try:
         fd, path = tempfile.mkstemp(prefix=f"wmr-crash-{stamp}-", suffix=".txt")
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(f"wmr {' '.join(argv)}\n")
+            # A file name of any bytes in the command line is written too, as \xNN.
+            command = " ".join(argv).encode("utf-8", "surrogateescape")
+            f.write(f"wmr {command.decode('utf-8', 'backslashreplace')}\n")
             f.write(f"wmr-mujoco {__version__}, Python {sys.version.split()[0]}\n\n")
             f.write("".join(traceback.format_exception(exc)))
     except OSError:
@@ -150,7 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             # Python's handler for SIGINT is replaced first: from here, as in the command,
             # one Ctrl-C stops the command and the ones after it are dropped.
             begin_process()
-            signal.signal(signal.SIGINT, stop_on_first)
+            if not ignored(signal.SIGINT):  # an inherited SIG_IGN is the user's wish
+                signal.signal(signal.SIGINT, stop_on_first)
             code = _main(sys.argv[1:], stop_on_first)
         finally:
             _settle()
@@ -173,14 +185,43 @@ def _settle() -> None:
 
 
 def _main(argv: list[str], on_stop: Callable[[int, Any], None]) -> int:
-    """Run the command of ``argv``; SIGTERM and SIGHUP go to ``on_stop`` meanwhile."""
+    """Run the command of ``argv``; SIGTERM and SIGHUP go to ``on_stop`` meanwhile (unless
+    ignored), everything printed goes through :class:`Printable` streams, and a library's
+    warning is a one-line note (:func:`_note`)."""
+    prefix = ["wmr"]
+    with _printable_streams(), warnings.catch_warnings():
+        warnings.showwarning = functools.partial(_note, prefix, set())
+        return _command(argv, on_stop, prefix)
+
+
+def _note(
+    prefix: list[str],
+    seen: set[str],
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """A warning as one line, ``wmr CMD: note: ...``, once per text: a library's source
+    path and line are not the user's business."""
+    text = one_line(str(message).strip().splitlines()[0] if str(message).strip() else "", 300)
+    if text in seen:
+        return
+    seen.add(text)
+    print(f"{prefix[0]}: note: {text or category.__name__}", file=sys.stderr)
+
+
+def _command(argv: list[str], on_stop: Callable[[int, Any], None], name: list[str]) -> int:
     prefix = "wmr"
     args: argparse.Namespace | None = None
     try:
         args = build_parser().parse_args(argv)  # a usage error exits 2 with argparse's message
-        prefix = f"wmr {args.command}"
+        prefix = name[0] = f"wmr {args.command}"
         for signum in (signal.SIGTERM, signal.SIGHUP):
-            signal.signal(signum, on_stop)
+            if not ignored(signum):
+                signal.signal(signum, on_stop)
         # The command's modules are imported first, with Ctrl-C held: in CPython 3.11 a
         # KeyboardInterrupt inside code run by exec() (dataclasses and namedtuples build
         # their methods so) marks the interpreter to end by SIGINT, whatever exit code the
@@ -217,6 +258,48 @@ def _main(argv: list[str], on_stop: Callable[[int, Any], None]) -> int:
             print(f"{prefix}: error: {one_line(line)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         return _internal_error(prefix, exc, argv)
+
+
+_UNPRINTABLE = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f\u2028\u2029\ud800-\udfff]")
+
+
+def _escape(match: re.Match[str]) -> str:
+    c = match.group()
+    if "\udc80" <= c <= "\udcff":  # a byte of a file name that is not UTF-8 (surrogateescape)
+        return f"\\x{ord(c) - 0xDC00:02x}"
+    return repr(c)[1:-1] if ord(c) < 0x100 else f"\\u{ord(c):04x}"
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters (but line breaks, tabs and carriage returns) and
+    the undecodable bytes of file names shown escaped (``\\x1b``, ``\\xff``): a scenario's
+    description or a file name cannot drive the terminal, nor fail to encode."""
+    return _UNPRINTABLE.sub(_escape, text)
+
+
+class Printable:
+    """A text stream that writes through :func:`printable` to ``stream``."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        self.stream.write(printable(text))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:  # flush, fileno, isatty, encoding...
+        return getattr(self.stream, name)
+
+
+@contextmanager
+def _printable_streams() -> Iterator[None]:
+    """``sys.stdout`` and ``sys.stderr`` as :class:`Printable` streams inside the block."""
+    saved = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = Printable(sys.stdout), Printable(sys.stderr)
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = saved
 
 
 def _chain(exc: BaseException) -> list[BaseException]:

@@ -806,7 +806,10 @@ def read_table(source: str) -> tuple[dict[str, Any], str, str]:
             text = data.decode("utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError(f"{source}: cannot read: {exc}") from None
-        where, name = str(path), path.stem
+        # A file name of any bytes: the name the scenario goes by is text (it is written
+        # in logs, stores and messages), its undecodable bytes shown as \xNN.
+        where = str(path)
+        name = path.stem.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     table = _parse_toml(text, where)
     check_depth(table, "")
     return table, name, text

@@ -148,14 +148,16 @@ def _figure(width: float, height: float) -> Any:
 def plot_history(
     study: Study, trials: Sequence[TrialResult], best: TrialResult | None, path: Path
 ) -> Path:
-    """``history.png``: the first objective of each trial and the best so far (log scale);
-    infeasible trials as crosses on the top edge."""
+    """``history.png``: the first objective of each trial and the best so far (log scale
+    unless an objective is 0); infeasible trials as crosses on the top edge."""
     fig = _figure(8.0, 4.2)
     ax = fig.subplots()
     ok = [t for t in trials if t.feasible]
     bad = [t for t in trials if not t.feasible]
     if ok:
-        ax.semilogy(
+        # A log scale where it can show every value (an objective of 0 cannot be drawn on one).
+        draw = ax.semilogy if min(t.values[0] for t in ok) > 0 else ax.plot
+        draw(
             [t.number for t in ok],
             [t.values[0] for t in ok],
             "o",

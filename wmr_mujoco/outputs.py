@@ -136,22 +136,32 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n")
 
 
-def write_text(path: Path, text: str) -> Path:
-    """Write a text file atomically (a dot-name renamed into place); ``path``.
+@contextlib.contextmanager
+def text_file(path: Path, *, newline: str | None = None) -> Iterator[Any]:
+    """A UTF-8 text file to write ``path`` with, made under a dot-name and renamed into
+    place when the block ends well (removed otherwise): a crash, a Ctrl-C or a full disk
+    never leaves half a file. A file name of any bytes in the text (a report names its
+    folder) is written as ``\\xNN``.
 
     Raises:
         OutputError: the file cannot be written (the previous file, if any, is kept).
     """
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    # A file name of any bytes in the text (a report names its folder) is written as \xNN.
-    text = text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     try:
-        tmp.write_text(text, "utf-8")
+        with tmp.open("w", encoding="utf-8", errors="backslashreplace", newline=newline) as f:
+            yield f
         tmp.replace(path)
     except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {why(exc)}") from None
+    finally:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise OutputError(f"{path}: cannot write: {why(exc)}") from None
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a text file atomically (:func:`text_file`); ``path``."""
+    with text_file(path) as f:
+        f.write(text)
     return path
 
 

@@ -128,7 +128,7 @@ def test_resolved_toml_round_trips():
         (["robot." + "x." * 40 + "y=1"], "more than 32 parts"),
         # Memory: estimated before anything is built, naming the key and the flag.
         (["sim.duration=1e9"], "sim.duration: 1000000000.0 s is 1e+12 control steps"),
-        (["sim.duration=1e9"], "raise it with --max-memory"),
+        (["sim.duration=1e9"], "more than the limit"),
         (["reference.omega=1e-300"], "reference: the reference robot's heading table needs"),
         # Physical plausibility of the plant, with the MJCF builder's geometry.
         (["robot.r=1e-9"], "robot.r: 1e-09 is outside the plausible range [0.01, 2]"),

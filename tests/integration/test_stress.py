@@ -20,8 +20,10 @@ from sweep_helpers import comparable, db_rows
 
 from wmr_mujoco import config
 from wmr_mujoco.sweep import BatchOptions, run_batch
+from wmr_mujoco.sweep.plan import parse_vary, plan_runs
 from wmr_mujoco.sweep.stress import (
     CONTROLLERS,
+    DURATION_S,
     EFFECTS,
     StressOptions,
     _breakdown,
@@ -58,10 +60,9 @@ def test_every_effect_grades_a_key_from_harmless_and_every_run_validates() -> No
     for name, effect in EFFECTS.items():
         opts = batch_options(StressOptions(out=Path("unused")), effect)
         assert opts.vary == (f"controller.type={','.join(CONTROLLERS)}",
-                             f"{effect.key}={opts.vary[1].split('=', 1)[1]}")  # fmt: skip
+                             effect.vary(DURATION_S))  # fmt: skip
         base = config.load("paper-disturbance", opts.sets)
-        for sev in effect.severities:
-            base.with_overrides({effect.key: sev})
+        plan_runs(base, [parse_vary(v) for v in opts.vary], samples=None, seed=0)
         assert len(effect.severities) >= 5, name
     assert set(CONTROLLERS) == {"asmc", "smc", "smc_boundary", "computed_torque"}
 

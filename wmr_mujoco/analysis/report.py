@@ -16,11 +16,17 @@ with the measured numbers and a verdict by a rule stated in the report),
 ``DIR/reproduce.json`` (the same numbers), ``DIR/runs/<case>-<plant>/`` (``summary.json``;
 ``run.mcap`` and the paper's figures for the MuJoCo runs) and ``DIR/figures/*.png``
 (overlays across the cases). Nothing is tuned: the scenarios run as bundled.
+
+A reproduction cut short (Ctrl-C stops it at the run it reached) is completed with
+``resume``: each run whose folder holds a whole run of the planned length is read back
+from its log (bit for bit the signals it had), the others run again, and the report is
+written as if nothing had stopped it.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import math
 import platform
 import sys
@@ -54,7 +60,8 @@ from wmr_mujoco.analysis.claims import (
 )
 from wmr_mujoco.analysis.figures import plot_run, stacked_figure
 from wmr_mujoco.names import PLANTS
-from wmr_mujoco.outputs import save_figure, write_json, write_text
+from wmr_mujoco.outputs import clear_run_outputs, save_figure, write_json, write_text
+from wmr_mujoco.recording import load
 
 __all__ = ["CASES", "PLANTS", "Case", "fit_sinusoid", "reproduce"]
 
@@ -562,16 +569,29 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _one(case: Case, plant: str, out: Path, duration: float | None, echo: bool) -> CaseRun:
-
+def _one(
+    case: Case, plant: str, out: Path, duration: float | None, echo: bool, resume: bool = False
+) -> CaseRun:
+    """Run one case on one plant into ``out/runs/<case>-<plant>/`` (with ``resume``, read
+    it back instead when the folder holds it whole: :func:`_kept`)."""
     scn = config.load(case.scenario).with_overrides(dict(case.sets))
     if duration is not None:
         scn = scn.with_overrides({"sim.duration": duration})
     run_dir = out / "runs" / f"{case.label}-{plant}"
     mujoco = plant == "mujoco"
-    outcome = runner.run(scn, run_dir, plant=plant, log=mujoco)
-    figures = plot_run(run_dir / "run.mcap", run_dir / "plots") if mujoco else []
     omega = disturbance_omega(scn.disturbance_terms)
+    kept = _kept(run_dir, scn, mujoco) if resume else None
+    if kept is not None:
+        summary, signals = kept
+        figures = plot_run(run_dir / "run.mcap", run_dir / "plots")
+        if echo:
+            print(f"  {case.label:>16} {plant:>8}: kept from {run_dir}", flush=True)
+        return CaseRun(case, plant, run_dir, summary, signals, figures, omega, scn.robot.d)
+    clear_run_outputs(run_dir)  # what an interrupted attempt left there
+    outcome = runner.run(scn, run_dir, plant=plant, log=mujoco)
+    if outcome.result.interrupted:  # the reproduction stops here: --resume completes it
+        raise KeyboardInterrupt
+    figures = plot_run(run_dir / "run.mcap", run_dir / "plots") if mujoco else []
     summary = {**outcome.summary, "control_dt_s": scn.sim.control_dt}
     if echo:
         print(
@@ -582,6 +602,28 @@ def _one(case: Case, plant: str, out: Path, duration: float | None, echo: bool) 
         )
     signals = dict(outcome.result.signals or {})
     return CaseRun(case, plant, run_dir, summary, signals, figures, omega, scn.robot.d)
+
+
+def _kept(
+    run_dir: Path, scn: config.Scenario, mujoco: bool
+) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """``(summary, signals)`` of a whole MuJoCo run of ``scn`` in ``run_dir`` (its summary
+    says so, and its log reads back with as many steps), else ``None`` (run it again). An
+    analytic run keeps no log: it always runs again, in about a second."""
+    if not mujoco or not run_dir.is_dir():
+        return None
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text("utf-8"))
+        log = load(run_dir / "run.mcap")
+    except (OSError, ValueError):  # missing, cut short, not JSON, not a log (LogError)
+        return None
+    if not isinstance(summary, dict) or summary.get("interrupted"):
+        return None
+    steps = len(log.rows)
+    whole = steps == scn.sim.n_steps() or (summary.get("diverged") and steps > 0)
+    if not whole or summary.get("scenario") != scn.name or summary.get("duration_s") is None:
+        return None
+    return {**summary, "control_dt_s": scn.sim.control_dt}, dict(log.signals())
 
 
 def _erratum_runs(duration: float) -> dict[str, Any]:
@@ -602,32 +644,40 @@ def _mujoco(per_run: Mapping[str, Any]) -> list[Any]:
     return [v for k, v in per_run.items() if k.endswith("mujoco")]
 
 
-def reproduce(out_dir: Path, *, echo: bool = False, duration: float | None = None) -> Path:
+def reproduce(
+    out_dir: Path, *, echo: bool = False, duration: float | None = None, resume: bool = False
+) -> Path:
     """Run case i and the case ii corners on both plants and write ``out_dir/REPORT.md``.
 
     Args:
         out_dir: output folder (created if missing). Like ``run.mcap``, an earlier
             reproduction is never overwritten: ``FileExistsError`` if ``out_dir`` already
-            holds ``REPORT.md`` or ``runs/``.
+            holds ``REPORT.md`` or ``runs/`` (unless ``resume``).
         echo: print progress and the verdicts.
         duration: simulated time per run (s); default the scenarios' own (60 s). At
             least 12 s, so that the first and the last 10 s are distinct windows.
+        resume: complete the reproduction in ``out_dir`` (module docstring): give the
+            ``duration`` it was started with.
 
     Returns:
         The path of ``REPORT.md``.
+
+    Raises:
+        KeyboardInterrupt: a run was interrupted (Ctrl-C): the runs before it are kept.
     """
     out = Path(out_dir)
     if duration is not None and duration < 12.0:
         raise ValueError(f"duration must be at least 12 s, got {duration!r}")
     for existing in (out / "REPORT.md", out / "runs"):
-        if existing.exists():
+        if existing.exists() and not resume:
             raise FileExistsError(
-                f"refusing to overwrite an earlier reproduction: {existing} exists"
+                f"refusing to overwrite an earlier reproduction: {existing} exists (complete "
+                "one cut short with --resume)"
             )
     out.mkdir(parents=True, exist_ok=True)
     if echo:
         print(f"reproducing the paper's cases in {out}/ ({len(CASES) * len(PLANTS)} runs)")
-    runs = [_one(c, p, out, duration, echo) for c in CASES for p in PLANTS]
+    runs = [_one(c, p, out, duration, echo, resume) for c in CASES for p in PLANTS]
     dur = float(runs[0].summary["duration_s"]) if duration is None else float(duration)
     scn0 = config.load(CASES[0].scenario)
     analysis: dict[str, Any] = {

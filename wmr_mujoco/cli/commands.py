@@ -65,10 +65,10 @@ def limits_of(args: argparse.Namespace) -> Any:
 
     gib = getattr(args, "max_memory", None)
     if gib is None:
-        return config.Limits()
+        return config.Limits(flag="--max-memory")
     if not (0 < gib < 1e9):  # NaN fails this too
         raise UserError(f"--max-memory {gib}: expected a size in GiB > 0")
-    return config.Limits(max_memory_bytes=int(gib * 1024**3))
+    return config.Limits(max_memory_bytes=int(gib * 1024**3), flag="--max-memory")
 
 
 def check_live_address(host: str, port: int) -> None:
@@ -123,8 +123,11 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     from wmr_mujoco import config, outputs, runner
     from wmr_mujoco.analysis.figures import plot_run
 
-    scn = config.load(args.scenario, args.sets, limits=limits_of(args))
-    plant = args.plant or scn.plant
+    # --plant is validated with the scenario (the analytic plant refuses what it cannot show)
+    sets = [*args.sets, *([f"sim.plant={args.plant}"] if args.plant else [])]
+    scn = config.load(args.scenario, sets, limits=limits_of(args))
+    refuse_inert(scn)
+    plant = scn.plant
     _, _, text = config.read_table(args.scenario)
     if args.live:
         check_live_address(scn.output["live_host"], scn.output["live_port"])
@@ -175,6 +178,24 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
         print("interrupted: the log and summary hold the steps run so far", file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_FAILED if outcome.result.diverged else EXIT_OK
+
+
+def refuse_inert(scn: Any) -> None:
+    """Refuse a scenario, run as given, one of whose values cannot act in its run (a
+    payload released at or after the end): the validation lets it pass, for a scenario
+    shortened on purpose to look at its first seconds."""
+    from wmr_mujoco import config
+
+    if (why := config.after_the_end(scn.physics.payload, scn.sim.duration)) is not None:
+        raise UserError(why)
+
+
+def base_of(scenario: str | Path, sets: list[str], plant: str | None) -> Any:
+    """The base scenario of a batch or a study as its command loads it (``--set``,
+    ``--plant``), for the checks the command makes before it starts."""
+    from wmr_mujoco import config
+
+    return config.load(str(scenario), [*sets, *([f"sim.plant={plant}"] if plant else [])])
 
 
 def cmd_model(args: argparse.Namespace) -> int:
@@ -355,9 +376,63 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def folder_kind(folder: Path) -> str:
+    """What ``folder`` holds: ``missing``, ``empty``, ``tune`` (a study), ``batch``, ``stress``
+    (a stress run: a batch per effect), ``run`` (a run's log and summary) or ``other``."""
+    from wmr_mujoco.sweep.store import StoreError, inspect_store
+    from wmr_mujoco.sweep.stress import EFFECTS
+
+    if not folder.is_dir():
+        return "missing"
+    names = {p.name for p in folder.iterdir()}
+    if not names:
+        return "empty"
+    if "study.db" in names:
+        return "tune"
+    if "results.sqlite" in names:
+        try:
+            kind = inspect_store(folder / "results.sqlite")["definition"].get("kind")
+        except StoreError:
+            return "batch"  # the batch's own checks say what is wrong with it
+        return "tune" if kind == "tune" else "batch"
+    if names & {"STRESS.md", "stress.json"} or any(
+        (folder / n / "results.sqlite").is_file() for n in names & set(EFFECTS)
+    ):
+        return "stress"
+    if names & {"run.mcap", "summary.json"}:
+        return "run"
+    return "other"
+
+
+_KINDS = {
+    "tune": "a wmr tune study",
+    "batch": "a wmr batch",
+    "stress": "a wmr stress run",
+    "run": "a wmr run",
+    "other": "something else",
+}
+
+
+def check_resume(folder: Path, want: str, *, empty_ok: bool = False) -> None:
+    """``--resume --out folder`` of a ``want`` command: refused, naming what the folder
+    holds, unless it holds one (an empty or missing folder only with ``empty_ok``)."""
+    kind = folder_kind(folder)
+    if kind == want or (empty_ok and kind in ("missing", "empty")):
+        return
+    if kind in ("missing", "empty"):
+        return  # the command says what is missing
+    raise UserError(
+        f"--resume: {folder} holds {_KINDS[kind]}, not {_KINDS[want]}; use the folder of "
+        f"the {want} to complete, or a new --out without --resume"
+    )
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
     from wmr_mujoco.sweep import BatchOptions, run_batch
 
+    if args.resume and args.out:
+        check_resume(Path(args.out), "batch")
+    refuse_inert(base_of(args.scenario, args.sets, args.plant))
     options = BatchOptions(
         scenario=args.scenario,
         vary=args.vary,
@@ -429,11 +504,14 @@ def cmd_stress(args: argparse.Namespace) -> int:
         "resume": args.resume,
         "echo": True,
         **kwargs,
+        **({} if args.max_runs is None else {"max_runs": args.max_runs}),
     }
     # Bad options and scenarios are refused before a folder is made.
     stress.validate(stress.StressOptions(out=Path(args.out or "stress"), **common))
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the folder of the stress run to complete)")
+    if args.resume:
+        check_resume(Path(args.out), "stress", empty_ok=True)
     if args.out:
         folder = outputs.prepare_dir(args.out)
         if not args.resume and any(folder.iterdir()):
@@ -478,7 +556,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
         report=not args.no_report,
         echo=True,
         study=source if study else None,
+        **({} if args.max_runs is None else {"max_runs": args.max_runs}),
     )
+    if options.resume and options.out is not None:
+        check_resume(options.out, "tune")
+    refuse_inert(base_of(options.scenario, list(options.sets), options.plant))
     if options.out is None:  # a new folder of its own under tuning/
         code = run_tune(options).exit_code
     else:
@@ -491,7 +573,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from wmr_mujoco.analysis.report import reproduce
 
     with outputs.FolderLock(outputs.prepare_dir(args.out)) as lock:
-        reproduce(lock.folder, echo=True)
+        try:
+            reproduce(lock.folder, echo=True, resume=args.resume)
+        except KeyboardInterrupt:
+            print(
+                f"wmr reproduce: the finished runs are kept; complete it with: wmr reproduce "
+                f"--out {lock.folder} --resume",
+                file=sys.stderr,
+            )
+            raise
     return EXIT_OK
 
 
@@ -522,8 +612,14 @@ IMPORTS: dict[str, tuple[str, ...]] = {
         "wmr_mujoco.config",
         "wmr_mujoco.analysis.figures",
     ),
-    "batch": ("wmr_mujoco.sweep",),
-    "tune": ("wmr_mujoco.sweep.space", "wmr_mujoco.sweep.tune"),
+    # folder_kind (the --resume check) reads stores and knows the stress effects
+    "batch": ("wmr_mujoco.sweep", "wmr_mujoco.sweep.store", "wmr_mujoco.sweep.stress"),
+    "tune": (
+        "wmr_mujoco.sweep.space",
+        "wmr_mujoco.sweep.tune",
+        "wmr_mujoco.sweep.store",
+        "wmr_mujoco.sweep.stress",
+    ),
     "compare": ("wmr_mujoco.analysis.compare",),
     "plot": ("wmr_mujoco.analysis.figures",),
     "recover": (

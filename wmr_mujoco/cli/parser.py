@@ -28,6 +28,18 @@ def _add_executors(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_max_runs(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--max-runs",
+        type=int,
+        default=None,
+        metavar="N",
+        # The default is wmr_mujoco.sweep.MAX_RUNS (a test holds the two equal); the parser
+        # does not import the package, so that `wmr --help` stays quick.
+        help=f"refuse {what} of more than N runs (default: 100,000)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wmr",
@@ -73,15 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="run only what results.sqlite lacks")
     p.add_argument("--save-logs", action="store_true", help="write one MCAP log per run")
     p.add_argument("--plant", choices=("mujoco", "analytic"), help="override sim.plant")
-    p.add_argument(
-        "--max-runs",
-        type=int,
-        default=None,
-        metavar="N",
-        # The default is wmr_mujoco.sweep.MAX_RUNS (a test holds the two equal); the parser
-        # does not import the package, so that `wmr --help` stays quick.
-        help="refuse a plan of more than N runs (default: 100,000)",
-    )
+    _add_max_runs(p, "a plan")
 
     p = sub.add_parser(
         "tune",
@@ -147,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-report", action="store_true", help="skip the validation runs and REPORT.md"
     )
+    _add_max_runs(p, "a study (trials x plants, and the report's validation runs)")
 
     p = sub.add_parser("compare", help="compare a logged run with the analytic models")
     p.add_argument("log", help="RUN.mcap")
@@ -162,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run the paper's cases and write REPORT.md")
     p.add_argument("--out", default="reproduce", help="output folder")
+    p.add_argument(
+        "--resume", action="store_true", help="complete a reproduction in --out cut short"
+    )
 
     p = sub.add_parser("layout", help="write the Foxglove layout file")
     p.add_argument("-o", "--output", required=True, help="FILE.json")
@@ -199,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_executors(p)
     p.add_argument("--out", default=None, help="output folder (default: a new one under stress/)")
     p.add_argument("--resume", action="store_true", help="complete the stress run in --out")
+    _add_max_runs(p, "a stress run (effects x controllers x severities)")
 
     p = sub.add_parser("scenarios", help="list bundled scenarios and controllers")
     p.add_argument("--show", metavar="NAME", help="print a scenario fully resolved (TOML)")

@@ -11,6 +11,7 @@ loading, ``--set`` overrides, the :class:`Scenario` object and the bundled scena
 from __future__ import annotations
 
 from wmr_mujoco.config.limits import Limits
+from wmr_mujoco.config.physics import after_the_end
 from wmr_mujoco.config.plausibility import FailedAt, NotColumnwise
 from wmr_mujoco.config.scenario import (
     JOINT_CHECKS,
@@ -42,6 +43,7 @@ __all__ = [
     "ReferenceSpec",
     "Scenario",
     "ScenarioError",
+    "after_the_end",
     "all_keys",
     "bundled_names",
     "bundled_text",

@@ -9,7 +9,7 @@ A run keeps every row of its result in memory and, with figures, reads its log b
 reference robot's heading table grows with the run. :func:`estimate_run_bytes` adds these
 up before anything is built, so a run that would need more memory than
 :attr:`Limits.max_memory_bytes` (default: the machine's physical memory) is refused with
-the estimate, naming ``--max-memory`` that raises the limit.
+the estimate, naming ``--max-memory`` that raises the limit where the command has it.
 """
 
 from __future__ import annotations
@@ -71,9 +71,12 @@ class Limits:
     Attributes:
         max_memory_bytes: the most memory one run may be estimated to need (bytes);
             ``wmr run --max-memory GIB`` sets it.
+        flag: the command-line flag that sets the limit, named in the message of a run
+            refused by it; ``None`` where there is none (a batch, a study, Python).
     """
 
     max_memory_bytes: int = field(default_factory=machine_memory_bytes)
+    flag: str | None = None
 
 
 def format_bytes(n: float) -> str:

@@ -6,7 +6,8 @@ checked here relates keys to each other or to the robot: a ramp long enough for 
 inclines, a terrain grid the model can hold, a contact time constant of at least two
 physics steps (MuJoCo silently stiffens anything faster), a payload that sits on the deck
 and keeps the robot's centre of mass inside its support polygon, a release time only for
-a welded payload.
+a welded payload that is there, within the run; and no ground the plant cannot show (the
+analytic plant has a flat floor that grips).
 """
 
 from __future__ import annotations
@@ -257,6 +258,8 @@ def physics_of(table: dict[str, Any], robot: RobotParams, caster: Caster, dt: fl
     ground = ground_of(table["ground"])
     if ground != FLAT:
         check_start(ground, robot, casters, tuple(table["sim"]["pose0"]))
+        check_plant_shows(table["sim"]["plant"], ground)
+    check_release(table["payload"])
     return Physics(
         ground=ground,
         contact=contact_of(table["contact"], dt),
@@ -266,4 +269,62 @@ def physics_of(table: dict[str, Any], robot: RobotParams, caster: Caster, dt: fl
     )
 
 
-__all__ = ["Physics", "contact_of", "ground_of", "motor_of", "payload_of", "physics_of"]
+def check_plant_shows(plant: str, ground: Ground) -> None:
+    """The analytic plant's ground is flat and grips (eq. 2 has no slope, relief, slip or
+    contact): a scenario that asks it for one is refused, naming the key, rather than run
+    on a flat floor as if it showed the effect."""
+    if plant != "analytic":
+        return
+    shown = {
+        "ground.slope": ground.slope > 0.0,
+        "ground.regions": bool(ground.regions),
+        "ground.steps": bool(ground.steps),
+        "ground.bumps": bool(ground.bumps),
+        "ground.ramps": bool(ground.ramps),
+        "ground.obstacles": bool(ground.obstacles),
+        "ground.terrain.amplitude": ground.terrain.amplitude > 0.0,
+    }
+    asked = [key for key, on in shown.items() if on]
+    if asked:
+        raise ScenarioError(
+            f"{asked[0]}: the analytic plant cannot show it (its ground is flat and grips: "
+            "no slope, relief, terrain, obstacles or friction regions); use sim.plant = "
+            "mujoco, or leave the ground plain"
+        )
+
+
+def check_release(payload: dict[str, Any]) -> None:
+    """A release of no payload (``payload.mass`` 0) cannot act: refused."""
+    release = payload["release"]
+    if release > 0.0 and payload["mass"] == 0.0:
+        raise ScenarioError(
+            f"payload.release: {release!r} s, but payload.mass = 0: there is no payload to "
+            "release (set payload.mass, or leave payload.release at 0)"
+        )
+
+
+def after_the_end(payload: Payload | None, duration: float) -> str | None:
+    """Why a payload's release cannot act in a run of ``duration`` (s): it falls at or
+    after the end; ``None`` if it can (or there is none).
+
+    Not refused by the validation itself, which a scenario shortened for a look (its
+    first seconds, as the tests and the fingerprints take them) must pass: the commands
+    that run a scenario as given refuse it (``wmr run``)."""
+    if payload is None or payload.release <= 0.0 or payload.release < duration:
+        return None
+    return (
+        f"payload.release: {payload.release!r} s is not before the end of the run "
+        f"(sim.duration = {duration!r} s): the release would never happen; shorten "
+        "payload.release or lengthen sim.duration"
+    )
+
+
+__all__ = [
+    "Physics",
+    "after_the_end",
+    "contact_of",
+    "ground_of",
+    "motor_of",
+    "payload_of",
+    "physics_of",
+]

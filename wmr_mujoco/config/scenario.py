@@ -311,10 +311,24 @@ def from_table(
             dist_mod.make_disturbance(kind_t, **opts)
         except (ValueError, TypeError, ArithmeticError) as exc:
             raise ScenarioError(f"{where}: {exc}") from None
+        _check_can_act(where, kind_t, opts, table["sim"])
         terms.append({"kind": kind_t, **opts})
     table["disturbance"]["terms"] = terms
 
     return _build(table, name, limits if limits is not None else Limits())
+
+
+def _check_can_act(where: str, kind: str, opts: Mapping[str, Any], sim: Mapping[str, Any]) -> None:
+    """A disturbance term whose values cannot act as given is refused: noise of frequencies
+    above the Nyquist rate of the physics step that applies it (they would alias to others)."""
+    if kind == "noise" and "bandwidth" in opts:
+        nyquist = 0.5 / float(sim["dt"])
+        if opts["bandwidth"] > nyquist:
+            raise ScenarioError(
+                f"{where}.bandwidth: {opts['bandwidth']!r} Hz is above the Nyquist rate "
+                f"1 / (2 sim.dt) = {nyquist:g} Hz of the physics step that applies tau_d "
+                "(its higher frequencies would alias to lower ones)"
+            )
 
 
 def _params(section: dict[str, Any], key: str) -> RobotParams:
@@ -486,7 +500,16 @@ JOINT_CHECKS: tuple[JointCheck, ...] = (
     JointCheck("controller", ("controller.type",), lambda t, _: _checked_controller_type(t)),
     JointCheck(
         "physics",
-        ("robot", "ground", "contact", "payload", "motor", "sim.pose0", "sim.dt"),
+        (
+            "robot",
+            "ground",
+            "contact",
+            "payload",
+            "motor",
+            "sim.pose0",
+            "sim.dt",
+            "sim.plant",
+        ),
         lambda t, _: _checked_physics(t),
         _ROBOT,
     ),
@@ -498,7 +521,7 @@ JOINT_CHECKS: tuple[JointCheck, ...] = (
     ),
     # Checked while the table is read (from_table), not on a validated table:
     JointCheck("reference options", ("reference",), None),
-    JointCheck("disturbance terms", ("disturbance.terms",), None),
+    JointCheck("disturbance terms", ("disturbance.terms", "sim.dt"), None),
 )
 """Every check of values together that :func:`from_table` makes (besides each key's own).
 A batch checks these on the combinations of its varied keys instead of validating every
@@ -677,6 +700,9 @@ def _check_memory(
     if need <= limits.max_memory_bytes:
         return
     fmt = limits_mod.format_bytes
+    hint = (
+        f"raise it with {limits.flag} GIB" if limits.flag else "the physical memory of this machine"
+    )
     if nodes * limits_mod.HEADING_NODE_BYTES > n_steps * limits_mod.ROW_BYTES:
         what = (
             f"reference: the reference robot's heading table needs {nodes:.3g} nodes for "
@@ -688,7 +714,7 @@ def _check_memory(
         )
     raise ScenarioError(
         f"{what}; the run would need about {fmt(need)} of memory, more than the limit "
-        f"{fmt(limits.max_memory_bytes)} (raise it with --max-memory GIB)"
+        f"{fmt(limits.max_memory_bytes)} ({hint})"
     )
 
 
@@ -803,7 +829,7 @@ def read_table(source: str) -> tuple[dict[str, Any], str, str]:
                 data = f.read(limits_mod.MAX_SCENARIO_BYTES + 1)
             if len(data) > limits_mod.MAX_SCENARIO_BYTES:
                 raise ScenarioError(f"{source}: larger than a scenario file may be")
-            text = data.decode("utf-8")
+            text = data.decode("utf-8-sig")  # a byte-order mark is not part of the TOML
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError(f"{source}: cannot read: {exc}") from None
         # A file name of any bytes: the name the scenario goes by is text (it is written

@@ -184,18 +184,21 @@ def _grid(text: str, key: str, spec: str, max_runs: int) -> VarySpec:
     if n > max_runs:
         raise _bad(text, f"{n:,} values, more than {too_many(max_runs)}")
     if n == 1:
-        return VarySpec(text, key, "grid", values=(int(start) if _is_int(parts[0]) else start,))
+        return VarySpec(text, key, "grid", values=(int(parts[0]) if _is_int(parts[0]) else start,))
     values: list[Any] = np.linspace(start, stop, n).tolist()
-    # Integral ends and step give integers, so integer keys (sim.seed) can be swept.
-    if _is_int(parts[0]) and _is_int(parts[1]) and (int(stop) - int(start)) % (n - 1) == 0:
-        step = (int(stop) - int(start)) // (n - 1)
-        values = [int(start) + i * step for i in range(n)]
+    # Integral ends and step give integers, so integer keys (sim.seed) can be swept; the
+    # ends read as integers, exactly (2^63 - 1 is not a float).
+    if _is_int(parts[0]) and _is_int(parts[1]):
+        first, last = int(parts[0]), int(parts[1])
+        if (last - first) % (n - 1) == 0:
+            step = (last - first) // (n - 1)
+            values = [first + i * step for i in range(n)]
     return VarySpec(text, key, "grid", values=tuple(values))
 
 
-def too_many(max_runs: int) -> str:
+def too_many(max_runs: int, what: str = "a batch") -> str:
     """The end of the message that refuses a plan too large: the limit and its flag."""
-    return f"the limit of {max_runs:,} runs of a batch (raise it with --max-runs N)"
+    return f"the limit of {max_runs:,} runs of {what} (raise it with --max-runs N)"
 
 
 def _parse_list(text: str, spec: str) -> list[Any]:
@@ -319,13 +322,21 @@ def _spec_values(spec: VarySpec, samples: int | None, rng: np.random.Generator) 
     return [float(x) for x in draws]
 
 
+def overlapping(a: str, b: str) -> bool:
+    """Whether the dotted keys ``a`` and ``b`` name the same value or one lies in the other
+    (``controller.torque.K`` and ``controller.torque.K.0``): setting both, one overwrites
+    the other."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
 def _check_specs(specs: Sequence[VarySpec], samples: int | None, seed: int) -> None:
     if not specs:
         raise ScenarioError("wmr batch needs at least one --vary KEY=SPEC")
-    keys = [s.key for s in specs]
-    for s in specs:
-        if keys.count(s.key) > 1:
-            raise _bad(s.text, f"{s.key} is varied twice")
+    for i, s in enumerate(specs):
+        for t in specs[:i]:
+            if overlapping(s.key, t.key):
+                also = f"lies in or holds {t.key}, also varied"
+                raise _bad(s.text, f"{s.key} {'is varied twice' if s.key == t.key else also}")
     mc = [s for s in specs if s.monte_carlo]
     if mc and samples is None:
         raise _bad(mc[0].text, "a Monte-Carlo spec needs --samples N")

@@ -23,7 +23,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-from wmr_mujoco.outputs import write_json
+from wmr_mujoco.outputs import text_file, write_json
 from wmr_mujoco.plotter import FigureSpec, Plotter, Row, draw_all, finite_number
 from wmr_mujoco.sweep.plan import VarySpec
 from wmr_mujoco.sweep.store import EXECUTION_COLUMNS, METRIC_COLUMNS, STATUSES, ResultStore
@@ -53,13 +53,11 @@ def csv_columns(varied: Sequence[str], rows: Sequence[Row]) -> list[str]:
 def export_csv(rows: Sequence[Row], varied: Sequence[str], path: Path) -> Path:
     """``results.csv`` of ``rows`` (the store's, in plan order), written atomically."""
     cols = csv_columns(varied, rows)
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as f:
+    with text_file(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for r in rows:
             w.writerow(["" if r.get(c) is None else r.get(c) for c in cols])
-    tmp.replace(path)
     return path
 
 

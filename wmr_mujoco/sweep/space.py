@@ -22,12 +22,12 @@ import difflib
 import itertools
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
 from wmr_mujoco.config import Scenario, ScenarioError
-from wmr_mujoco.sweep.plan import canonical_json, get_dotted, parse_vary
+from wmr_mujoco.sweep.plan import canonical_json, get_dotted, overlapping, parse_vary
 
 SpaceKind = Literal["loguniform", "uniform", "int", "choice"]
 
@@ -115,7 +115,7 @@ class ParamSpace:
     text: str
     key: str
     kind: SpaceKind
-    low: float = math.nan
+    low: float = math.nan  # an int for the int kind (exact beyond 2^53)
     high: float = math.nan
     choices: tuple[Any, ...] = ()
     pair: bool = False
@@ -168,7 +168,10 @@ def parse_param(item: str) -> ParamSpace:
     head, args = m.group(1), m.group(2)
     kind: SpaceKind = "loguniform" if head == "log" else head  # type: ignore[assignment]
     if kind == "choice":
-        values = parse_vary(f"{key}={args}").values if args.strip() else ()
+        try:
+            values = parse_vary(f"{key}={args}").values if args.strip() else ()
+        except ScenarioError as exc:  # said of --vary: the user typed --param
+            raise _bad_param(text, str(exc).split(": ", 1)[-1]) from None
         if len(values) < 2:
             raise _bad_param(text, "choice(...) needs at least two values")
         return ParamSpace(text, key, kind, choices=tuple(values))
@@ -176,14 +179,16 @@ def parse_param(item: str) -> ParamSpace:
     if len(parts) != 2:
         raise _bad_param(text, f"expected {kind}(A,B)")
     low, high = (_bound(text, p, w) for p, w in zip(parts, ("A", "B"), strict=True))
+    if kind == "int":
+        if not all(re.fullmatch(r"\s*[-+]?\d+\s*", p) for p in parts):
+            raise _bad_param(text, "int(A,B) needs whole numbers")
+        low, high = (int(p) for p in parts)  # exactly: a seed up to 2^63 - 1 is not a float
     if high < low:
         raise _bad_param(text, f"reversed space: B = {high:g} is below A = {low:g}")
     if high == low:
         raise _bad_param(text, f"empty space: A = B = {low:g} (use --set {key}=... instead)")
     if kind == "loguniform" and low <= 0:
         raise _bad_param(text, f"loguniform needs A > 0, got {low:g}")
-    if kind == "int" and not (low.is_integer() and high.is_integer()):
-        raise _bad_param(text, "int(A,B) needs whole numbers")
     return ParamSpace(text, key, kind, low=low, high=high)
 
 
@@ -197,11 +202,13 @@ def check_params(base: Scenario, spaces: Sequence[ParamSpace]) -> list[ParamSpac
     if not spaces:
         raise ScenarioError("wmr tune needs at least one --param KEY=SPACE")
     out = []
-    seen: set[str] = set()
+    seen: list[str] = []
     for sp in spaces:
-        if sp.key in seen:
-            raise _bad_param(sp.text, f"{sp.key} is tuned twice")
-        seen.add(sp.key)
+        for other in seen:
+            if overlapping(sp.key, other):
+                what = "is tuned twice" if sp.key == other else f"lies in or holds {other}"
+                raise _bad_param(sp.text, f"{sp.key} {what}")
+        seen.append(sp.key)
         try:
             current = get_dotted(base.table, sp.key)
         except (KeyError, IndexError, ValueError, TypeError):
@@ -303,13 +310,22 @@ def plants_union(specs: Sequence[SetSpec]) -> list[dict[str, Any]]:
 
 
 def check_plants(
-    base: Scenario, plants: Sequence[Mapping[str, Any]], specs: Sequence[SetSpec], flag: str
+    base: Scenario,
+    plants: Sequence[Mapping[str, Any]],
+    specs: Sequence[SetSpec],
+    flag: str,
+    *,
+    each: Callable[[Mapping[str, Any], Scenario], None] | None = None,
 ) -> None:
-    """Every plant is a valid scenario; no two are the same; no key is both tuned and set."""
+    """Every plant is a valid scenario; no two are the same; no key is named twice or
+    within another (``K`` and ``K.0``). ``each(plant, scenario)`` checks each validated
+    plant further (it raises :class:`ScenarioError`)."""
     keys = [k for s in specs for k in s.keys]
-    for k in keys:
-        if keys.count(k) > 1:
-            raise ScenarioError(f"{flag}: {k} is named by two items")
+    for i, k in enumerate(keys):
+        for other in keys[:i]:
+            if overlapping(k, other):
+                what = "is named by two items" if k == other else f"lies in or holds {other}"
+                raise ScenarioError(f"{flag}: {k} {what}")
     # Each item's values alone first, so that a bad value is blamed on its item; then the
     # plants (values can be fine alone and clash together).
     for spec in specs:
@@ -325,9 +341,11 @@ def check_plants(
             raise ScenarioError(f"{flag}: plants {seen[text]} and {i} are the same, {p}")
         seen[text] = i
         try:
-            base.with_overrides(p)
+            scn = base.with_overrides(p)
         except ScenarioError as exc:
             raise ScenarioError(f"{flag}: plant {p}: {exc}") from None
+        if each is not None:
+            each(p, scn)
 
 
 def plant_label(overrides: Mapping[str, Any]) -> str:
@@ -381,7 +399,12 @@ def parse_objective(text: str) -> Objective:
         m = _TERM_RE.match(raw)
         if m is None:
             raise ScenarioError(f"--objective {text}: cannot read {raw.strip()!r} (W*TERM)")
-        w = float(m.group(1)) if m.group(1) else 1.0
+        try:
+            w = float(m.group(1)) if m.group(1) else 1.0
+        except ValueError:
+            raise ScenarioError(
+                f"--objective {text}: weight {m.group(1)!r} of {m.group(2)} is not a number"
+            ) from None
         name = m.group(2)
         if name not in TERMS:
             hint = difflib.get_close_matches(name, TERMS, n=1)
@@ -395,6 +418,11 @@ def parse_objective(text: str) -> Objective:
         if any(n == name for _, n in terms):
             raise ScenarioError(f"--objective {text}: {name} appears twice")
         terms.append((w, name))
+    if not math.isfinite(sum(w for w, _ in terms)):
+        raise ScenarioError(
+            f"--objective {text}: the weights add up to more than a float holds; every "
+            "objective would overflow to infinity"
+        )
     return Objective(text.strip(), tuple(terms))
 
 

@@ -22,6 +22,7 @@ The report (:func:`write_report`) reads the batches' stores:
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -31,11 +32,18 @@ from typing import Any
 
 import numpy as np
 
-from wmr_mujoco.config import ScenarioError, load
+from wmr_mujoco.config import ScenarioError, from_table, load, parse_set
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
 from wmr_mujoco.outputs import save_figure, write_json, write_text
 from wmr_mujoco.sweep import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BatchOptions, run_batch
-from wmr_mujoco.sweep.plan import parse_vary, plan_runs
+from wmr_mujoco.sweep.plan import (
+    MAX_RUNS,
+    get_dotted,
+    overlapping,
+    parse_vary,
+    plan_runs,
+    too_many,
+)
 from wmr_mujoco.sweep.store import ResultStore
 
 CONTROLLERS: tuple[str, ...] = tuple(BUILTIN_CONTROLLERS)
@@ -57,11 +65,14 @@ class Effect:
 
     Attributes:
         name: its name on the command line (``--effects``).
-        key: the scenario key varied.
+        key: the scenario key graded.
         severities: its values, mildest first.
         unit: unit of the values.
         label: what the key means, for tables and figures.
         sets: ``KEY=VALUE`` items set first (the effect's context).
+        payload: the effect is a payload of ``key`` kg, placed and released as
+            :meth:`vary` says: the batch varies the whole ``payload`` table, so that the
+            mildest severity is no payload at all (a release of no payload is refused).
     """
 
     name: str
@@ -70,6 +81,43 @@ class Effect:
     unit: str
     label: str
     sets: tuple[str, ...] = ()
+    payload: bool = False
+
+    def vary(self, duration: float) -> str:
+        """The batch's ``--vary`` item for runs of ``duration`` (s)."""
+        if not self.payload:
+            return f"{self.key}={_values(self.severities)}"
+        tables = [
+            f"{{mass = {m!r}, position = [{PAYLOAD_X!r}, 0.0], "
+            f"release = {RELEASE_AT * duration!r}}}"
+            if m > 0
+            else f"{{mass = {m!r}}}"
+            for m in self.severities
+        ]
+        return f"payload={','.join(tables)}"
+
+    def severity(self, row: Mapping[str, Any]) -> Any:
+        """The severity of a stored run (``None`` if not one of this effect's)."""
+        if not self.payload:
+            return row.get(self.key)
+        try:
+            return json.loads(row["payload"])["mass"]
+        except (KeyError, TypeError, ValueError):
+            return None
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The scenario keys the effect sets or varies."""
+        if self.payload:
+            return ("payload",)
+        return (self.key, *(s.split("=", 1)[0] for s in self.sets))
+
+
+PAYLOAD_X = -0.3
+"""Where the payload effect places its payload: 0.3 m behind the axle (m)."""
+RELEASE_AT = 5.0 / 6.0
+"""When the payload effect releases its payload, as a fraction of the run: t = 50 s of the
+paper's 60 s, before the last 10 s that the tracking error is measured over."""
 
 
 EFFECTS: dict[str, Effect] = {
@@ -99,8 +147,8 @@ EFFECTS: dict[str, Effect] = {
             "payload.mass",
             (0.0, 10.0, 20.0, 40.0, 60.0, 80.0),
             "kg",
-            "payload welded 0.3 m behind the axle, released at t = 50 s",
-            ("payload.position=[-0.3, 0.0]", "payload.release=50"),
+            "payload welded 0.3 m behind the axle, released at 5/6 of the run (50 s of 60 s)",
+            payload=True,
         ),
         Effect(
             "motor",
@@ -145,6 +193,8 @@ class StressOptions:
         resume: complete the batches held in ``out``.
         progress: progress bars on stderr (default: when stderr is a terminal).
         echo: print what is done (stderr) and the breakdown table (stdout).
+        max_runs: the most runs the stress run may make, every effect's batch together
+            (``--max-runs``, as ``wmr batch``).
     """
 
     scenario: str | Path = "paper-disturbance"
@@ -159,6 +209,7 @@ class StressOptions:
     resume: bool = False
     progress: bool | None = None
     echo: bool = False
+    max_runs: int = MAX_RUNS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "effects", tuple(self.effects))
@@ -176,6 +227,11 @@ class StressOptions:
                 f"--controllers {','.join(self.controllers)}: expected some of "
                 f"{', '.join(BUILTIN_CONTROLLERS)}"
             )
+        for flag, names in (("--effects", self.effects), ("--controllers", self.controllers)):
+            if twice := [n for i, n in enumerate(names) if n in names[:i]]:
+                raise ScenarioError(f"{flag} {','.join(names)}: {twice[0]} is named twice")
+        if self.max_runs < 1:
+            raise ScenarioError(f"--max-runs {self.max_runs}: must be >= 1")
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ScenarioError(f"--duration {self.duration}: expected a time > 0 (s)")
         if not (math.isfinite(self.max_error) and self.max_error > 0):
@@ -201,10 +257,7 @@ def batch_options(options: StressOptions, effect: Effect) -> BatchOptions:
     out = options.out / effect.name
     return BatchOptions(
         scenario=options.scenario,
-        vary=[
-            f"controller.type={','.join(options.controllers)}",
-            f"{effect.key}={_values(effect.severities)}",
-        ],
+        vary=[f"controller.type={','.join(options.controllers)}", effect.vary(options.duration)],
         sets=[*options.sets, f"sim.duration={options.duration}", *effect.sets],
         workers=options.workers,
         scheduler=options.scheduler,
@@ -213,6 +266,7 @@ def batch_options(options: StressOptions, effect: Effect) -> BatchOptions:
         plots=False,
         progress=options.progress,
         echo=options.echo,
+        max_runs=options.max_runs,
     )
 
 
@@ -226,6 +280,9 @@ def run_stress(
     run; the report then covers what was recorded.
     """
     plans = validate(options)
+    if options.echo:
+        for line in replaced(options).values():
+            print(f"wmr stress: note: {line}", file=sys.stderr)
     code = EXIT_OK
     for effect, opts in plans:
         if options.echo:
@@ -248,12 +305,64 @@ def run_stress(
 
 def validate(options: StressOptions) -> list[tuple[Effect, BatchOptions]]:
     """Every effect's batch, each planned once (every run validated) before any runs:
-    :class:`ScenarioError` for bad input."""
+    :class:`ScenarioError` for bad input, said of the options the user gave (``--effects``,
+    ``--controllers``, ``--set``), not of the batches made of them."""
     plans = [(EFFECTS[name], batch_options(options, EFFECTS[name])) for name in options.effects]
-    for _, opts in plans:
-        base = load(str(opts.scenario), opts.sets)
-        plan_runs(base, [parse_vary(v) for v in opts.vary], samples=None, seed=0)
+    total = sum(len(e.severities) * len(options.controllers) for e, _ in plans)
+    if total > options.max_runs:
+        limit = too_many(options.max_runs, "a stress run")
+        raise ScenarioError(
+            f"a stress run of {total:,} runs ({len(plans)} effects x "
+            f"{len(options.controllers)} controllers x their severities), more than {limit}"
+        )
+    load(str(options.scenario), options.sets)  # the user's scenario and --set, alone first
+    user = [parse_set(item)[0] for item in options.sets]
+    for effect, opts in plans:
+        for key in user:
+            if clash := next((k for k in effect.keys if overlapping(key, k)), None):
+                raise ScenarioError(
+                    f"--set {key}: the {effect.name} effect sets {clash} itself; drop the "
+                    "--set, or the effect (--effects)"
+                )
+        try:
+            base = load(str(opts.scenario), opts.sets)
+            plan_runs(base, [parse_vary(v) for v in opts.vary], samples=None, seed=0)
+        except ScenarioError as exc:
+            raise ScenarioError(f"--effects {effect.name}: {_of_effect(str(exc))}") from None
     return plans
+
+
+def _of_effect(message: str) -> str:
+    """A batch's message about its ``--vary`` item, without the item (the user did not type
+    it): what was wrong with the value."""
+    return message.split(": ", 1)[1] if message.startswith("--vary ") else message
+
+
+def replaced(options: StressOptions) -> dict[str, str]:
+    """What of the scenario's own each effect replaces: ``{effect: one line}`` (an
+    ice-patch scenario's patch, replaced by the friction effect's), for a note and the
+    report."""
+    scn = load(str(options.scenario), options.sets)
+    plain = from_table({}).table
+    out = {}
+    for name in options.effects:
+        effect = EFFECTS[name]
+        own = []
+        for key in effect.keys:
+            try:
+                value, default = get_dotted(scn.table, key), get_dotted(plain, key)
+            except (KeyError, IndexError, ValueError, TypeError):
+                continue  # the effect adds it (ground.regions.0): nothing of the scenario's
+            if value != default:
+                own.append(f"{key} = {_toml(value)}")
+        if own:
+            out[name] = f"{name}: the effect replaces the scenario's own {'; '.join(own)}"[:300]
+    return out
+
+
+def _toml(value: Any) -> str:
+    """``value`` on one line (JSON: a table as ``{"x": [10.0, 11.5], ...}``)."""
+    return json.dumps(value)
 
 
 # --------------------------------------------------------------------------- the report
@@ -282,7 +391,9 @@ def collect(options: StressOptions) -> dict[str, Any]:
             line = []
             for sev in effect.severities:
                 match = [
-                    r for r in rows if r.get("controller.type") == ctrl and r.get(effect.key) == sev
+                    r
+                    for r in rows
+                    if r.get("controller.type") == ctrl and effect.severity(r) == sev
                 ]
                 if not match:
                     line.append({"severity": sev, "status": "missing"})
@@ -304,6 +415,8 @@ def collect(options: StressOptions) -> dict[str, Any]:
             "runs": cells,
             "breakdown": {c: _breakdown(cells[c], options.max_error) for c in cells},
         }
+    for name, note in replaced(options).items():
+        effects[name]["replaces"] = note
     return {
         "scenario": str(options.scenario),
         "duration_s": options.duration,
@@ -392,6 +505,7 @@ def markdown(report: Mapping[str, Any]) -> str:
             f"`{e['key']}`{unit}"
             + (f"; also set: {', '.join(f'`{s}`' for s in e['sets'])}" if e["sets"] else ""),
             "",
+            *([f"Note: {e['replaces']}.", ""] if e.get("replaces") else []),
             "Tracking error, last 10 s RMS (mm); `div T s`: diverged at T s.",
             "",
             "| controller | " + " | ".join(f"{v:g}" for v in sev) + " |",

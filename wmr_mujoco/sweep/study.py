@@ -11,6 +11,7 @@ set; :data:`TUNE_JOB` runs one (the batch's job, plus :func:`measure_estimate`),
 
 from __future__ import annotations
 
+import difflib
 import functools
 import math
 import tomllib
@@ -27,7 +28,15 @@ from wmr_mujoco.analysis.claims import WINDOW, Case, CaseRun, claim_estimate, di
 from wmr_mujoco.config import Scenario, ScenarioError, load
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.sweep.executors import Job, run_job
-from wmr_mujoco.sweep.plan import RunPlan, get_dotted, run_id, run_seed
+from wmr_mujoco.sweep.plan import (
+    MAX_RUNS,
+    RunPlan,
+    get_dotted,
+    overlapping,
+    run_id,
+    run_seed,
+    too_many,
+)
 from wmr_mujoco.sweep.space import (
     DEFAULT_OBJECTIVE,
     SINUSOID_TERMS,
@@ -40,12 +49,14 @@ from wmr_mujoco.sweep.space import (
     parse_objective,
     parse_param,
     parse_set_spec,
+    plant_label,
     plants_over,
     plants_union,
     term_of,
 )
 
 SamplerName = Literal["auto", "tpe", "nsga2", "random"]
+SAMPLERS: tuple[SamplerName, ...] = ("auto", "tpe", "nsga2", "random")
 LocalExecutor = Literal["auto", "inline", "pool"]
 
 DEFAULT_STUDY = "robust-asmc"
@@ -77,6 +88,8 @@ class TuneOptions:
         progress: a progress bar on stderr (default: when stderr is a terminal).
         echo: print what is planned and done, as ``wmr tune``.
         study: the bundled study or study file these options came from (for the record).
+        max_runs: the most runs the study may make (``--max-runs``, as ``wmr batch``): its
+            trials times the plants of the set, and the validation runs of the report.
     """
 
     scenario: str | Path
@@ -99,6 +112,7 @@ class TuneOptions:
     progress: bool | None = None
     echo: bool = False
     study: str | None = None
+    max_runs: int = MAX_RUNS
 
     def __post_init__(self) -> None:
         for name in ("params", "over", "holdout", "objectives", "sets"):
@@ -196,7 +210,12 @@ class Study:
 
 
 def make_study(options: TuneOptions) -> Study:
-    """Parse and check everything; :class:`ScenarioError` (one line) for bad input."""
+    """Parse and check everything; :class:`ScenarioError` (one line) for bad input.
+
+    Bounded like a batch: the size of the study (trials times plants, and the validation
+    runs of the report) is checked against ``max_runs`` before a plant is made, so a set of
+    a million plants is refused at once rather than validated for minutes.
+    """
     if options.trials < 1:
         raise ScenarioError(f"--trials {options.trials}: must be >= 1")
     if options.batch < 1:
@@ -205,34 +224,82 @@ def make_study(options: TuneOptions) -> Study:
         raise ScenarioError(f"--seed {options.seed}: must be >= 0")
     if options.workers is not None and options.workers < 1:
         raise ScenarioError(f"--workers {options.workers}: must be >= 1")
+    if options.max_runs < 1:
+        raise ScenarioError(f"--max-runs {options.max_runs}: must be >= 1")
+    if options.sampler not in SAMPLERS:
+        raise ScenarioError(f"--sampler {options.sampler!r}: expected one of {', '.join(SAMPLERS)}")
     sets = [*options.sets, *([f"sim.plant={options.plant}"] if options.plant else [])]
     base = load(str(options.scenario), sets)
     spaces = check_params(base, [parse_param(p) for p in options.params])
     over = tuple(parse_set_spec(o, flag="--over") for o in options.over)
     holdout = tuple(parse_set_spec(h, flag="--holdout") for h in options.holdout)
-    tuned = {s.key for s in spaces}
     for flag, specs in (("--over", over), ("--holdout", holdout)):
         for spec in specs:
-            if clash := tuned & set(spec.keys):
-                raise ScenarioError(f"{flag} {spec.text}: {sorted(clash)[0]} is also tuned")
-    plants = plants_over(over)
-    check_plants(base, plants, over, "--over")
-    held = plants_union(holdout)
-    check_plants(base, held, holdout, "--holdout")
+            for key in spec.keys:
+                for sp in spaces:
+                    if overlapping(key, sp.key):
+                        tuned = "is also tuned" if key == sp.key else f"overlaps {sp.key}, tuned"
+                        raise ScenarioError(f"{flag} {spec.text}: {key} {tuned}")
+    check_size(options, over, holdout)
     objectives = tuple(parse_objective(o) for o in options.objectives)
     if not objectives:
         raise ScenarioError("wmr tune needs an --objective")
-    has_sinusoid = any(t["kind"] == "sinusoid" for t in base.disturbance_terms)
-    for o in objectives:
-        for _, name in o.terms:
-            if name in SINUSOID_TERMS and not has_sinusoid:
-                raise ScenarioError(
-                    f"--objective {o.text}: {name} is measured at the disturbance frequency, "
-                    "and the scenario has no sinusoid disturbance term"
-                )
+    plants = plants_over(over)
+    unmeasured = _Unmeasured(objectives, options)
+    check_plants(base, plants, over, "--over", each=unmeasured.check)
+    held = plants_union(holdout)
+    check_plants(base, held, holdout, "--holdout")
     return Study(
         base, tuple(spaces), over, holdout, tuple(plants), tuple(held), objectives, options
     )
+
+
+def check_size(options: TuneOptions, over: Sequence[SetSpec], holdout: Sequence[SetSpec]) -> int:
+    """The runs the study makes (its trials on every plant of the set, and with the report
+    the validation of two sets of gains on every plant and held-out plant), or
+    :class:`ScenarioError` beyond ``options.max_runs``."""
+    plants = math.prod(len(s.values) for s in over)
+    held = sum(len(s.values) for s in holdout)
+    validation = 2 * (plants + held) if options.report else 0
+    total = options.trials * plants + validation
+    if total <= options.max_runs:
+        return total
+    factors = f"{options.trials:,} trials x {plants:,} plants" + (
+        f" + {validation:,} validation runs" if validation else ""
+    )
+    limit = too_many(options.max_runs, "a study")
+    raise ScenarioError(f"a study of {total:,} runs ({factors}), more than {limit}")
+
+
+class _Unmeasured:
+    """The check that every term of the objectives can be measured on a plant: the
+    estimate's relative error needs a disturbance, its gain and lag a sinusoid one.
+    Otherwise every trial would be infeasible although every run ran."""
+
+    def __init__(self, objectives: Sequence[Objective], options: TuneOptions) -> None:
+        self.objectives = objectives
+        self.default = tuple(options.objectives) == (DEFAULT_OBJECTIVE,)
+
+    def check(self, plant: Mapping[str, Any], scn: Scenario) -> None:
+        disturbed = bool(scn.disturbance_terms) and scn.disturbance_scale > 0
+        sinusoid = disturbed and any(t["kind"] == "sinusoid" for t in scn.disturbance_terms)
+        where = f"plant {dict(plant)}" if plant else "the scenario"
+        for o in self.objectives:
+            for _, name in o.terms:
+                if name in SINUSOID_TERMS and not sinusoid:
+                    why = (
+                        f"{name} is measured at the disturbance frequency, and {where} has no "
+                        "sinusoid disturbance term"
+                    )
+                elif name == "tau_d_hat_relative_error" and not disturbed:
+                    why = f"{name} is relative to the tau_d RMS, and {where} has no disturbance"
+                else:
+                    continue
+                what = f"--objective {o.text}"
+                if self.default:
+                    what = f"the default objective ({o.text})"
+                hint = "; give an --objective without it" if self.default else ""
+                raise ScenarioError(f"{what}: {why}{hint}")
 
 
 # --------------------------------------------------------------------------- bundled studies
@@ -252,7 +319,7 @@ def read_study(source: str) -> dict[str, Any] | None:
         if path.suffix != ".toml" or not path.is_file():
             return None
         try:
-            text = path.read_text("utf-8")
+            text = path.read_text("utf-8-sig")  # a byte-order mark is not part of the TOML
         except (OSError, UnicodeDecodeError):
             return None  # the scenario loader says why
     try:
@@ -264,6 +331,11 @@ def read_study(source: str) -> dict[str, Any] | None:
         return None
     if not isinstance(study, dict):
         raise ScenarioError(f"{source}: [study] must be a table")
+    if others := [k for k in table if k != "study"]:
+        raise ScenarioError(
+            f"{source}: [{others[0]}]: a study file holds only its [study] table; put scenario "
+            "keys in the scenario file it names (study.scenario) or in study.sets"
+        )
     known = {
         "scenario",
         "params",
@@ -290,6 +362,12 @@ def read_study(source: str) -> dict[str, Any] | None:
     for key in ("scenario", "sampler", "description"):
         if key in study and not isinstance(study[key], str):
             raise ScenarioError(f"{source}: study.{key}: expected a string")
+    if "sampler" in study and study["sampler"] not in SAMPLERS:
+        hint = difflib.get_close_matches(study["sampler"], SAMPLERS, n=1)
+        raise ScenarioError(
+            f"{source}: study.sampler: {study['sampler']!r} is not a sampler; expected one of "
+            f"{', '.join(SAMPLERS)}" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+        )
     if "scenario" not in study:
         raise ScenarioError(f"{source}: study.scenario: missing")
     return study
@@ -350,6 +428,7 @@ class TrialResult:
         values: the objectives (``inf`` when infeasible).
         spread: the estimate's relative error on the worst plant over that on the best
             (1: the same on every plant), a measure of robustness over the set.
+        infeasible: why the trial is infeasible, in words (empty when it is feasible).
     """
 
     number: int
@@ -359,6 +438,7 @@ class TrialResult:
     failed: tuple[int, ...]
     values: tuple[float, ...]
     spread: float = math.nan
+    infeasible: str = ""
 
     @property
     def feasible(self) -> bool:
@@ -373,22 +453,39 @@ def evaluate(
     mine = [rows[p.run_id] for p in plans]
     failed = tuple(i for i, r in enumerate(mine) if r["status"] != "ok")
     worst = {name: max((term_of(r, name) for r in mine), default=math.nan) for name in TERMS}
+    why = ""
     if failed:
         values = tuple(math.inf for _ in study.objectives)
+        first = mine[failed[0]]
+        how = first.get("divergence_reason") or first.get("error") or first["status"]
+        why = (
+            f"{first['status']} on {len(failed)} of {len(mine)} plants; plant "
+            f"{failed[0]} ({plant_label(study.plants[failed[0]])}): {how}"
+        )
     else:
         values = tuple(o.value(worst) for o in study.objectives)
-        if not all(math.isfinite(v) for v in values):  # a term the runs did not measure
+        if not all(math.isfinite(v) for v in values):
+            used = [name for o in study.objectives for _, name in o.terms]
+            missing = [n for n in dict.fromkeys(used) if not math.isfinite(worst[n])]
+            why = (
+                f"the runs did not measure {', '.join(missing)}"
+                if missing
+                else "the objective overflowed (a weight times a term beyond a float's range)"
+            )
             failed = tuple(range(len(mine)))
             values = tuple(math.inf for _ in study.objectives)
     rel = [v for r in mine if math.isfinite(v := term_of(r, "tau_d_hat_relative_error"))]
     spread = max(rel) / min(rel) if rel and min(rel) > 0 else math.nan
     return TrialResult(
-        number, dict(params), tuple(p.run_id for p in plans), worst, failed, values, spread
+        number, dict(params), tuple(p.run_id for p in plans), worst, failed, values, spread, why
     )
 
 
-def invalid_trial(study: Study, number: int, params: Mapping[str, Any]) -> TrialResult:
-    """A trial whose parameters make no valid scenario on some plant: infeasible, no runs."""
+def invalid_trial(
+    study: Study, number: int, params: Mapping[str, Any], why: str = ""
+) -> TrialResult:
+    """A trial whose parameters make no valid scenario on some plant: infeasible, no runs;
+    ``why`` is the validation's message."""
     n = len(study.plants)
     return TrialResult(
         number,
@@ -397,6 +494,7 @@ def invalid_trial(study: Study, number: int, params: Mapping[str, Any]) -> Trial
         dict.fromkeys(TERMS, math.nan),
         tuple(range(n)),
         tuple(math.inf for _ in study.objectives),
+        infeasible=f"not a valid scenario: {why}" if why else "not a valid scenario",
     )
 
 

@@ -48,7 +48,7 @@ from wmr_mujoco.sweep.executors import (
     execute,
 )
 from wmr_mujoco.sweep.plan import RunPlan, canonical_json
-from wmr_mujoco.sweep.store import ResultStore, RunResult
+from wmr_mujoco.sweep.store import ResultStore, RunResult, StoreError, inspect_store
 from wmr_mujoco.sweep.study import (
     DEFAULT_STUDY,
     TUNE_JOB,
@@ -199,21 +199,106 @@ def _open(optuna: Any, out: Path, study: Study, *, resume: bool) -> tuple[Result
         return store, optuna.load_study(
             study_name="wmr-tune", storage=storage, sampler=_sampler(optuna, study, 0)
         )
-    store = ResultStore.open(out / "results.sqlite")
-    held = store.definition
+    # Both databases are read without writing a byte before either is opened for writing
+    # (SQLite would turn on its journal, Optuna write its schema into a file it does not
+    # recognise): a refused --resume leaves the folder as it found it.
+    held = inspect_store(out / "results.sqlite")["definition"]
     if held != definition:
-        store.close()
-        diff = sorted(k for k in {*held, *definition} if held.get(k) != definition.get(k))
-        raise ScenarioError(
-            f"--resume: {out} holds a different study (differs in: {', '.join(diff)}); "
-            "repeat the original command with --resume, or use a new --out"
-        )
+        raise ScenarioError(f"--resume: {out} holds {_other(held, definition)}")
+    inspect_study(out / "study.db", definition)
+    store = ResultStore.open(out / "results.sqlite")
     try:
         ostudy = optuna.load_study(study_name="wmr-tune", storage=storage)
-    except Exception as exc:  # not an Optuna database, or another study's
+    except Exception as exc:  # a schema this Optuna does not read
         store.close()
-        raise ScenarioError(f"--resume: {out / 'study.db'}: not a wmr tune study ({exc})") from None
+        raise StoreError(f"--resume: {out / 'study.db'}: {_EXPECTED} ({exc})") from None
     return store, ostudy
+
+
+def _other(held: dict[str, Any], definition: dict[str, Any]) -> str:
+    """What a folder holds instead of the study of ``definition``, in words."""
+    if held.get("kind") != "tune":
+        return "a wmr batch, not a study (its results.sqlite has no study definition)"
+    diff = sorted(k for k in {*held, *definition} if held.get(k) != definition.get(k))
+    return (
+        f"a different study (differs in: {', '.join(diff)}); repeat the original command "
+        "with --resume, or use a new --out"
+    )
+
+
+_EXPECTED = "expected the study.db of a wmr tune study"
+#: What each finished trial of a study holds besides Optuna's own (``_tell``).
+TRIAL_ATTRS = ("run_ids", "failed_plants", "worst")
+
+
+def inspect_study(path: Path, definition: dict[str, Any]) -> None:
+    """Check that ``path`` is the Optuna database of the study of ``definition``, reading
+    it without writing a byte; :class:`StoreError` naming the file and what it holds else:
+    an empty file, another program's database, another study's, a trial whose attributes
+    were removed."""
+    import json
+    import sqlite3
+
+    try:
+        with path.open("rb") as f:
+            head = f.read(16)
+    except OSError as exc:
+        raise StoreError(f"{path}: cannot read: {exc.strerror}; {_EXPECTED}") from None
+    if not head:
+        raise StoreError(f"{path}: empty file; {_EXPECTED}")
+    if head != b"SQLite format 3\x00":
+        raise StoreError(f"{path}: not an SQLite database; {_EXPECTED}")
+    wal = path.with_name(path.name + "-wal").exists()
+    uri = f"{path.resolve().as_uri()}?mode=ro{'' if wal else '&immutable=1'}"
+    try:
+        conn = sqlite3.connect(uri, uri=True)
+    except sqlite3.Error as exc:
+        raise StoreError(f"{path}: cannot open: {exc}; {_EXPECTED}") from None
+    try:
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        needed = {"studies", "trials", "study_user_attributes", "trial_user_attributes"}
+        if not needed <= tables:
+            held = ", ".join(sorted(tables)[:5]) or "no tables"
+            raise StoreError(f"{path}: not an Optuna database ({held}); {_EXPECTED}")
+        row = conn.execute("SELECT study_id FROM studies WHERE study_name = 'wmr-tune'").fetchone()
+        if row is None:
+            names = [r[0] for r in conn.execute("SELECT study_name FROM studies LIMIT 3")]
+            raise StoreError(
+                f"{path}: holds no wmr tune study (studies: {names or 'none'}); {_EXPECTED}"
+            )
+        (sid,) = row
+        attr = conn.execute(
+            "SELECT value_json FROM study_user_attributes WHERE study_id = ? AND key = ?",
+            (sid, "definition"),
+        ).fetchone()
+        try:
+            study_of = json.loads(json.loads(attr[0])) if attr else None
+        except (TypeError, ValueError):
+            study_of = None
+        if study_of != definition:
+            raise StoreError(
+                f"{path}: the study of another definition than its folder's results.sqlite "
+                "(from another study folder?); use the folder's own study.db, or a new --out"
+            )
+        for number, trial_id in conn.execute(
+            "SELECT number, trial_id FROM trials WHERE study_id = ? AND state = 'COMPLETE'",
+            (sid,),
+        ):
+            keys = {
+                r[0]
+                for r in conn.execute(
+                    "SELECT key FROM trial_user_attributes WHERE trial_id = ?", (trial_id,)
+                )
+            }
+            if missing := [k for k in TRIAL_ATTRS if k not in keys]:
+                raise StoreError(
+                    f"{path}: trial {number} lacks its attributes {', '.join(missing)} "
+                    "(edited?); it cannot be continued; use a new --out"
+                )
+    except sqlite3.Error as exc:
+        raise StoreError(f"{path}: unreadable SQLite database ({exc}); {_EXPECTED}") from None
+    finally:
+        conn.close()
 
 
 def _create_study(optuna: Any, path: Path, study: Study, definition: dict[str, Any]) -> None:
@@ -299,8 +384,8 @@ def _run(
             for n, sampled, _ in round_:
                 try:
                     plans[n] = study.plan(n, sampled)
-                except ScenarioError:  # values valid alone that clash (sim.dt, control_dt)
-                    invalid[n] = invalid_trial(study, n, sampled)
+                except ScenarioError as exc:  # values valid alone that clash (dt, control_dt)
+                    invalid[n] = invalid_trial(study, n, sampled, str(exc))
             todo, queued = [], set()
             for plist in plans.values():
                 for p in plist:
@@ -309,9 +394,11 @@ def _run(
                         queued.add(p.run_id)
 
             def record(plan: RunPlan, result: RunResult, attempts: int) -> None:
+                nonlocal ran
                 rows[plan.run_id] = store.record(plan, result, attempts)
+                ran += 1  # counted as recorded: an interrupted round's runs count too
 
-            ran += _execute(todo, record, options, workers, client, job)
+            _execute(todo, record, options, workers, client, job)
             if any(p.run_id not in rows for p in todo):  # a run reached by Ctrl-C on Dask
                 raise KeyboardInterrupt
             for n, sampled, handle in round_:
@@ -363,7 +450,8 @@ def _run(
 
 
 def _tell(ostudy: Any, trial: Any, tr: TrialResult) -> None:
-    """Report ``tr`` to Optuna: values, the divergence constraint, what the history needs."""
+    """Report ``tr`` to Optuna: values, the divergence constraint, what the history needs
+    (:data:`TRIAL_ATTRS`, and why it is infeasible)."""
     trial.set_constraint("plants_failed", float(len(tr.failed)))
     for key, value in _attrs(tr).items():
         trial.set_user_attr(key, value)
@@ -378,6 +466,7 @@ def _attrs(tr: TrialResult) -> dict[str, Any]:
         "failed_plants": list(tr.failed),
         "worst": worst,
         "spread": spread,
+        "infeasible": tr.infeasible,
     }
 
 
@@ -393,6 +482,7 @@ def _from_frozen(study: Study, ft: Any) -> TrialResult:
         tuple(a["failed_plants"]),
         tuple(ft.values),
         spread,
+        str(a.get("infeasible", "")),
     )
 
 

@@ -46,7 +46,7 @@ from wmr_mujoco.analysis.claims import (
     verdict_tracking,
 )
 from wmr_mujoco.analysis.report import fmt_value as _f
-from wmr_mujoco.outputs import save_figure, write_json, write_text
+from wmr_mujoco.outputs import save_figure, text_file, write_json, write_text
 from wmr_mujoco.sweep.plan import get_dotted, run_seed
 from wmr_mujoco.sweep.report import export_csv
 from wmr_mujoco.sweep.space import TERMS, plant_label
@@ -105,6 +105,7 @@ def _trial_json(t: TrialResult) -> dict[str, Any]:
         "values": [v if math.isfinite(v) else None for v in t.values],
         "feasible": t.feasible,
         "failed_plants": list(t.failed),
+        "infeasible": t.infeasible or None,
         "worst": {k: (v if math.isfinite(v) else None) for k, v in t.worst.items()},
         "run_ids": list(t.run_ids),
     }
@@ -112,13 +113,14 @@ def _trial_json(t: TrialResult) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- history
 def write_history(study: Study, trials: Sequence[TrialResult], path: Path) -> Path:
-    """``history.csv``: one line per finished trial, in trial order."""
+    """``history.csv``: one line per finished trial, in trial order; ``infeasible`` says why
+    a trial is (empty for a feasible one)."""
     keys = [s.key for s in study.spaces]
     objs = [f"objective_{i}" for i in range(len(study.objectives))]
-    cols = ["trial", "feasible", "failed_plants", *objs, "best_so_far", *keys, *TERMS]
-    tmp = path.with_suffix(".csv.tmp")
+    cols = ["trial", "feasible", "failed_plants", *objs, "best_so_far", *keys, *TERMS,
+            "infeasible"]  # fmt: skip
     best = math.inf
-    with tmp.open("w", newline="", encoding="utf-8") as f:
+    with text_file(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for t in trials:
@@ -130,8 +132,8 @@ def write_history(study: Study, trials: Sequence[TrialResult], path: Path) -> Pa
                 + [_cell(best)]
                 + [t.params[k] for k in keys]
                 + [_cell(t.worst[name]) for name in TERMS]
+                + [t.infeasible]
             )
-    tmp.replace(path)
     return path
 
 
@@ -319,7 +321,10 @@ def validate(
     tracking: list[dict[str, Any] | None] = []
     estimate: list[dict[str, Any] | None] = []
     tails: list[dict[str, Any] | None] = []
-    torque_runs: list[CaseRun] = []
+    # Claim 3 compares each plant's torques with the first plant's: that one is kept, each
+    # other compared as it ends and let go, so the memory does not grow with the plants.
+    base_run: CaseRun | None = None
+    pairs: dict[str, Any] = {}
     labels = []
     for i, plant in enumerate(plants):
         seed = {**plant, **over}.get("sim.seed", run_seed(study.options.seed, plant))
@@ -350,22 +355,24 @@ def validate(
         estimate.append(claim_estimate(run, duration) if _sinusoid(scn) else None)
         keep = sig["t"] >= duration - TAIL_S - 1e-9
         tails.append({k: np.array(sig[k][keep]) for k in ("t", "tau_d", "tau_d_hat")})
-        # Claim 3 needs the base run's torques and each other's: only those are kept.
-        torque_runs.append(
-            CaseRun(
-                run.case,
-                run.plant,
-                Path(),
-                {},
-                {k: sig[k] for k in ("t", "tau", "tau_d")},
-                [],
-                run.omega,
-                run.d,
-            )
+        torque_run = CaseRun(
+            run.case,
+            run.plant,
+            Path(),
+            {},
+            {k: np.array(sig[k]) for k in ("t", "tau", "tau_d")},  # copies: the rows go
+            [],
+            run.omega,
+            run.d,
         )
+        if i == 0:
+            base_run = torque_run
+        elif base_run is not None:
+            pairs.update(claim_torques([base_run, torque_run], run.plant, base_label="p0"))
+        del sig, run, res, outcome  # this run's rows are let go before the next one
     torques = None
-    if len(plants) > 1 and tracking[0] is not None and all(x is not None for x in tracking):
-        torques = claim_torques(torque_runs, torque_runs[0].plant, base_label="p0")
+    if len(plants) > 1 and base_run is not None and all(x is not None for x in tracking):
+        torques = {**pairs, **claim_torques([base_run], base_run.plant, base_label="p0")}
         torques = {
             (plant_label(plants[int(k[1:])]) if k.startswith("p") and k[1:].isdigit() else k): v
             for k, v in torques.items()

@@ -164,8 +164,13 @@ def test_fifos_and_devices_are_refused_not_opened(args: list[str], needle: str, 
         ("300k", ["plot", "LOG"], "--out"),
         ("400k", ["compare", "LOG"], "--out"),
         ("300k", ["recover", "LOG"], "-o"),
+        ("200k", ["tune", "paper-uncertain", "--plant", "analytic", "--set", "sim.duration=2",
+                  "--over", "robot.m_c=15,45", "--trials", "4", "--batch", "2", "--param",
+                  "controller.torque.K=uniform(0.05,0.2)"], "--out"),
+        ("120k", ["stress", "--effects", "encoder", "--controllers", "asmc", "--duration", "2",
+                  "--workers", "1"], "--out"),
     ],
-    ids=["batch-save-logs", "plot", "compare", "recover"],
+    ids=["batch-save-logs", "plot", "compare", "recover", "tune", "stress"],
 )  # fmt: skip
 def test_a_full_disk_mid_command_is_one_line_exit_2(
     size: str, args: list[str], what: str, tmpfs, good_log: Path

@@ -31,7 +31,7 @@ import hashlib
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -205,14 +205,25 @@ def _open(optuna: Any, out: Path, study: Study, *, resume: bool) -> tuple[Result
     held = inspect_store(out / "results.sqlite")["definition"]
     if held != definition:
         raise ScenarioError(f"--resume: {out} holds {_other(held, definition)}")
-    inspect_study(out / "study.db", definition)
-    store = ResultStore.open(out / "results.sqlite")
+    inspect_study(out / "study.db", definition, tables=_optuna_tables(optuna))
     try:
         ostudy = optuna.load_study(study_name="wmr-tune", storage=storage)
     except Exception as exc:  # a schema this Optuna does not read
-        store.close()
-        raise StoreError(f"--resume: {out / 'study.db'}: {_EXPECTED} ({exc})") from None
-    return store, ostudy
+        raise StoreError(f"{out / 'study.db'}: {_EXPECTED} ({exc})") from None
+    return ResultStore.open(out / "results.sqlite"), ostudy
+
+
+#: The tables every Optuna database has.
+CORE_TABLES = frozenset({"studies", "trials", "study_user_attributes", "trial_user_attributes"})
+
+
+def _optuna_tables(optuna: Any) -> set[str]:
+    """The tables of an Optuna database: with every one there, opening it writes nothing
+    (Optuna makes the tables it misses, and stamps a database without a revision)."""
+    try:
+        return set(optuna.storages._rdb.models.BaseModel.metadata.tables) | {"alembic_version"}
+    except AttributeError:  # another Optuna's layout: the tables every one has
+        return set(CORE_TABLES)
 
 
 def _other(held: dict[str, Any], definition: dict[str, Any]) -> str:
@@ -231,11 +242,16 @@ _EXPECTED = "expected the study.db of a wmr tune study"
 TRIAL_ATTRS = ("run_ids", "failed_plants", "worst")
 
 
-def inspect_study(path: Path, definition: dict[str, Any]) -> None:
+def inspect_study(
+    path: Path,
+    definition: dict[str, Any],
+    *,
+    tables: Collection[str] = CORE_TABLES,
+) -> None:
     """Check that ``path`` is the Optuna database of the study of ``definition``, reading
     it without writing a byte; :class:`StoreError` naming the file and what it holds else:
-    an empty file, another program's database, another study's, a trial whose attributes
-    were removed."""
+    an empty file, another program's database, one that lacks some of ``tables``, another
+    study's, a trial whose attributes were removed."""
     import json
     import sqlite3
 
@@ -255,11 +271,20 @@ def inspect_study(path: Path, definition: dict[str, Any]) -> None:
     except sqlite3.Error as exc:
         raise StoreError(f"{path}: cannot open: {exc}; {_EXPECTED}") from None
     try:
-        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        needed = {"studies", "trials", "study_user_attributes", "trial_user_attributes"}
-        if not needed <= tables:
-            held = ", ".join(sorted(tables)[:5]) or "no tables"
+        found = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if not {"studies", "trials"} <= found:
+            held = ", ".join(sorted(found)[:5]) or "no tables"
             raise StoreError(f"{path}: not an Optuna database ({held}); {_EXPECTED}")
+        if missing := sorted(set(tables) - found):
+            raise StoreError(
+                f"{path}: an Optuna database without its table {missing[0]} (edited?); {_EXPECTED}"
+            )
+        for table in ("version_info", "alembic_version"):
+            if table in tables and conn.execute(f"SELECT count(*) FROM {table}").fetchone()[0] != 1:
+                raise StoreError(
+                    f"{path}: an Optuna database whose {table} is not one row (edited?); "
+                    f"{_EXPECTED}"
+                )
         row = conn.execute("SELECT study_id FROM studies WHERE study_name = 'wmr-tune'").fetchone()
         if row is None:
             names = [r[0] for r in conn.execute("SELECT study_name FROM studies LIMIT 3")]
@@ -335,16 +360,27 @@ def _run(
     echo: Callable[..., None] = print if options.echo else lambda *a, **k: None
     TrialState = optuna.trial.TrialState
     rows = {r["run_id"]: r for r in store.rows()}
-    trials: dict[int, TrialResult] = {
-        t.number: _from_frozen(study, t) for t in ostudy.trials if t.state == TrialState.COMPLETE
-    }
-    # Trials asked by an interrupted call and never told: one process at a time holds the
-    # folder, so every RUNNING trial is one of them. (A Trial of a stored trial takes its id,
-    # which FrozenTrial holds only privately.)
-    stale = [
-        optuna.trial.Trial(ostudy, ft._trial_id)
-        for ft in ostudy.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    ]
+    try:
+        trials = {
+            t.number: _from_frozen(study, t)
+            for t in ostudy.trials
+            if t.state == TrialState.COMPLETE
+        }
+        # Trials asked by an interrupted call and never told: one process at a time holds
+        # the folder, so every RUNNING trial is one of them. (A Trial of a stored trial
+        # takes its id, which FrozenTrial holds only privately.)
+        stale = [
+            optuna.trial.Trial(ostudy, ft._trial_id)
+            for ft in ostudy.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        ]
+    # What Optuna or _from_frozen raise on rows that are not what they wrote (Optuna
+    # asserts on some: a finite value that is NULL).
+    except (LookupError, TypeError, ValueError, AttributeError, AssertionError) as exc:
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:160]
+        raise StoreError(
+            f"{out / 'study.db'}: its trials do not read back ({why}); it cannot be "
+            "continued; use a new --out"
+        ) from None
     where = (
         f"on Dask at {options.scheduler}"
         if client is not None
@@ -471,16 +507,29 @@ def _attrs(tr: TrialResult) -> dict[str, Any]:
 
 
 def _from_frozen(study: Study, ft: Any) -> TrialResult:
+    """A finished trial as ``_tell`` stored it; ``ValueError`` (or ``TypeError``,
+    ``KeyError``) for one that is not what it stored: its parameters outside the spaces,
+    its attributes of other shapes, values of another count."""
     a = ft.user_attrs
-    worst = {k: (math.nan if v is None else float(v)) for k, v in a["worst"].items()}
+    worst = {str(k): (math.nan if v is None else float(v)) for k, v in a["worst"].items()}
     spread = math.nan if a.get("spread") is None else float(a["spread"])
+    params = dict(ft.params)
+    if set(params) != {s.key for s in study.spaces} or not all(
+        s.contains(params[s.key]) for s in study.spaces
+    ):
+        raise ValueError(f"trial {ft.number}: parameters {params} outside the study's spaces")
+    values = tuple(float(v) for v in ft.values)
+    run_ids = tuple(a["run_ids"])
+    failed = tuple(int(i) for i in a["failed_plants"])
+    if len(values) != len(study.objectives) or not all(isinstance(r, str) for r in run_ids):
+        raise ValueError(f"trial {ft.number}: its values or run ids are not the study's")
     return TrialResult(
         ft.number,
-        dict(ft.params),
-        tuple(a["run_ids"]),
+        params,
+        run_ids,
         worst,
-        tuple(a["failed_plants"]),
-        tuple(ft.values),
+        failed,
+        values,
         spread,
         str(a.get("infeasible", "")),
     )

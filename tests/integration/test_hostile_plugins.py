@@ -11,6 +11,7 @@ refused (exit 2, one line naming it, nothing written); a batch records a failing
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import sqlite3
@@ -135,3 +136,24 @@ def test_a_batch_over_a_plugin_that_cannot_load_is_refused_before_it_starts(
     (line,) = proc.stderr.strip().splitlines()
     assert "plugin 'missing' (entry point wmr_no_such_module:make) cannot be loaded" in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_study_over_a_failing_plugin_records_why_each_trial_is_infeasible(
+    plugin_env: dict[str, str], tmp_path: Path
+):
+    out = tmp_path / "study"
+    proc = wmr(plugin_env, "tune", "paper-disturbance", "--set", "controller.type=raises",
+               "--set", "controller.options={gain = 30.0}", "--param",
+               "controller.options.gain=uniform(10,50)", "--objective", "position_error_rms_m",
+               "--plant", "analytic", "--set", "sim.duration=0.5", "--trials", "2", "--batch",
+               "2", "--no-report", "--out", str(out))  # fmt: skip
+    assert proc.returncode == 1, proc.stderr  # no trial feasible: every run failed
+    assert "Traceback" not in proc.stderr
+    with (out / "history.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2
+    for r in rows:
+        assert r["infeasible"].startswith(
+            "error on 1 of 1 plants; plant 0 (scenario): controller plugin 'raises' failed at "
+            "control step 5"
+        ), r["infeasible"]

@@ -1,4 +1,4 @@
-"""Disturbance torques ``tau_d`` on the wheels (eq. 2), injected as applied joint torques.
+r"""Disturbance torques ``tau_d`` on the wheels (eq. 2), injected as applied joint torques.
 
 Each disturbance is a deterministic function of time returning ``[right, left]`` in N m;
 noise is seeded at construction, so the same seed gives the same torque sequence. The
@@ -16,15 +16,17 @@ Kinds (``disturbance.terms`` in a scenario, summed):
 
 A kind is one class registered in :data:`KINDS` under its ``kind`` name: the scenario
 schema validates a term against that class's signature, and :func:`make_disturbance`
-builds it. Adding a kind is one class here.
+builds it. Adding a kind is one class here. The closed-form kinds are ``NamedTuple``\ s whose
+value is the ``functools.singledispatch`` function :func:`term_value` of their type, so that
+a disturbance of them is sampled compiled (:func:`table_block`) with the values their
+``__call__`` gives.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from enum import IntEnum
+from functools import singledispatch
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
@@ -40,96 +42,77 @@ class Disturbance(Protocol):
 Array = NDArray[np.float64]
 
 
-class TermKind(IntEnum):
-    """The kinds whose value is a closed form of ``t``: one row of a :func:`table` each."""
-
-    SINUSOID = 0
-    CONSTANT = 1
-    STEP = 2
-    IMPULSE = 3
+@singledispatch
+def term_value(term: Any, t: float) -> Pair:
+    """The value ``[right, left]`` (N m) of a closed-form term at ``t`` (s)."""
+    raise TypeError(f"not a closed-form disturbance: {type(term).__name__}")
 
 
-ROW = 8
-"""Floats per row of a :func:`table`: the kind, then up to seven parameters."""
+class Sinusoid(NamedTuple):
+    """``amplitude sin(omega t + phase)`` (N m, rad/s, rad), per wheel."""
 
-
-def term_value(row: Sequence[float], t: float) -> Pair:
-    """The value ``[right, left]`` (N m) at ``t`` (s) of one term given as its row:
-
-    ``SINUSOID``: ``(a_r, a_l, omega_r, omega_l, phase_r, phase_l)``, ``a sin(omega t + phase)``;
-    ``CONSTANT``: ``(v_r, v_l)``; ``STEP``: ``(v_r, v_l, start)``, ``v`` from ``start`` on;
-    ``IMPULSE``: ``(v_r, v_l, start, duration)``, ``v`` during ``[start, start + duration)``.
-    """
-    kind = int(row[0])
-    if kind == TermKind.SINUSOID:
-        return row[1] * math.sin(row[3] * t + row[5]), row[2] * math.sin(row[4] * t + row[6])
-    if kind == TermKind.CONSTANT:
-        return row[1], row[2]
-    if kind == TermKind.STEP:
-        return (row[1], row[2]) if t >= row[3] else (0.0, 0.0)
-    return (row[1], row[2]) if row[3] <= t < row[3] + row[4] else (0.0, 0.0)
-
-
-def _row(*values: float) -> tuple[float, ...]:
-    return tuple(float(v) for v in values) + (0.0,) * (ROW - len(values))
-
-
-@dataclass(frozen=True)
-class Sinusoid:
-    kind: ClassVar[str] = "sinusoid"
     amplitude: Pair = (10.0, 10.0)
     omega: Pair = (3.0, 3.0)
     phase: Pair = (0.0, math.pi / 2)
 
-    @property
-    def row(self) -> tuple[float, ...]:
-        a, o, p = self.amplitude, self.omega, self.phase
-        return _row(TermKind.SINUSOID, a[0], a[1], o[0], o[1], p[0], p[1])
-
     def __call__(self, t: float) -> Pair:
-        return term_value(self.row, t)
+        return term_value(self, t)
 
 
-@dataclass(frozen=True)
-class Constant:
-    kind: ClassVar[str] = "constant"
+class Constant(NamedTuple):
+    """``value`` (N m) at all times."""
+
     value: Pair = (0.0, 0.0)
 
-    @property
-    def row(self) -> tuple[float, ...]:
-        return _row(TermKind.CONSTANT, *self.value)
-
     def __call__(self, t: float) -> Pair:
-        return term_value(self.row, t)
+        return term_value(self, t)
 
 
-@dataclass(frozen=True)
-class Step:
-    kind: ClassVar[str] = "step"
+class Step(NamedTuple):
+    """``value`` (N m) from ``start`` (s) on."""
+
     value: Pair = (0.0, 0.0)
     start: float = 0.0
 
-    @property
-    def row(self) -> tuple[float, ...]:
-        return _row(TermKind.STEP, *self.value, self.start)
-
     def __call__(self, t: float) -> Pair:
-        return term_value(self.row, t)
+        return term_value(self, t)
 
 
-@dataclass(frozen=True)
-class Impulse:
-    kind: ClassVar[str] = "impulse"
+class Impulse(NamedTuple):
+    """A collision: ``value`` (N m) during ``[start, start + duration)`` (s)."""
+
     value: Pair = (50.0, 50.0)
     start: float = 10.0
     duration: float = 0.05
 
-    @property
-    def row(self) -> tuple[float, ...]:
-        return _row(TermKind.IMPULSE, *self.value, self.start, self.duration)
-
     def __call__(self, t: float) -> Pair:
-        return term_value(self.row, t)
+        return term_value(self, t)
+
+
+@term_value.register
+def _(term: Sinusoid, t: float) -> Pair:
+    a, o, p = term.amplitude, term.omega, term.phase
+    return a[0] * math.sin(o[0] * t + p[0]), a[1] * math.sin(o[1] * t + p[1])
+
+
+@term_value.register
+def _(term: Constant, t: float) -> Pair:
+    return term.value[0], term.value[1]
+
+
+@term_value.register
+def _(term: Step, t: float) -> Pair:
+    return (term.value[0], term.value[1]) if t >= term.start else (0.0, 0.0)
+
+
+@term_value.register
+def _(term: Impulse, t: float) -> Pair:
+    on = term.start <= t < term.start + term.duration
+    return (term.value[0], term.value[1]) if on else (0.0, 0.0)
+
+
+CLOSED_FORM = (Sinusoid, Constant, Step, Impulse)
+"""The kinds whose value is a closed form of ``t`` (a :class:`Table` holds them)."""
 
 
 class Noise:
@@ -186,17 +169,45 @@ class Scaled:
         return self.scale * a, self.scale * b
 
 
+class Cons(NamedTuple):
+    """A closed-form term and the terms after it (a list whose every element has its type)."""
+
+    head: Any
+    tail: Any
+
+
+class Nil(NamedTuple):
+    """The end of the terms."""
+
+
+@singledispatch
+def terms_value(terms: Any, r: float, l_: float, t: float) -> Pair:
+    """``(r, l_)`` plus the values of ``terms`` at ``t``, added in their order."""
+    raise TypeError(f"not a list of terms: {type(terms).__name__}")
+
+
+@terms_value.register
+def _(terms: Nil, r: float, l_: float, t: float) -> Pair:
+    return r, l_
+
+
+@terms_value.register
+def _(terms: Cons, r: float, l_: float, t: float) -> Pair:
+    a, b = term_value(terms.head, t)
+    return terms_value(terms.tail, r + a, l_ + b, t)
+
+
 class Table(NamedTuple):
-    """A disturbance of closed-form terms as numbers, for :func:`table_block`.
+    """A disturbance of closed-form terms, for :func:`table_block`.
 
     Attributes:
-        rows: ``(m, ROW)`` one row per term (:func:`term_value`), in the order they are summed.
+        terms: the terms in the order they are summed (:class:`Cons` ... :class:`Nil`).
         summed: whether the terms are summed (a :class:`Sum`) or one term stands alone.
         scale: the factor of a :class:`Scaled` (1.0 when there is none).
         scaled: whether there is one.
     """
 
-    rows: Array
+    terms: Any
     summed: bool
     scale: float
     scaled: bool
@@ -209,22 +220,26 @@ def table(disturbance: Disturbance) -> Table | None:
     if isinstance(disturbance, Scaled):
         scale, scaled, disturbance = disturbance.scale, True, disturbance.inner
     terms = list(disturbance.terms) if isinstance(disturbance, Sum) else [disturbance]
-    if not all(isinstance(t, (Sinusoid, Constant, Step, Impulse)) for t in terms):
+    if not all(isinstance(t, CLOSED_FORM) for t in terms):
         return None
-    rows = np.array([t.row for t in terms], dtype=np.float64).reshape(len(terms), ROW)  # type: ignore[attr-defined]
-    return Table(rows, isinstance(disturbance, Sum), float(scale), scaled)
+    listed: Any = Nil()
+    for term in reversed(terms):
+        listed = Cons(_floats(term), listed)
+    return Table(listed, isinstance(disturbance, Sum), float(scale), scaled)
+
+
+def _floats(term: Any) -> Any:
+    """``term`` with every number a float (a term built with ints types otherwise)."""
+    return type(term)(*(tuple(float(x) for x in v) if isinstance(v, tuple) else float(v)
+                        for v in term))  # fmt: skip
 
 
 def table_value(tab: Table, t: float) -> Pair:
     """:class:`Sum` and :class:`Scaled` of the terms of ``tab`` at ``t``, in their order."""
     if tab.summed:
-        r = l_ = 0.0
-        for i in range(tab.rows.shape[0]):
-            a, b = term_value(tab.rows[i], t)
-            r += a
-            l_ += b
+        r, l_ = terms_value(tab.terms, 0.0, 0.0, t)
     else:
-        r, l_ = term_value(tab.rows[0], t)
+        r, l_ = term_value(tab.terms.head, t)
     if tab.scaled:
         return tab.scale * r, tab.scale * l_
     return r, l_
@@ -246,7 +261,11 @@ def table_block(
 
 
 KINDS: dict[str, Callable[..., Disturbance]] = {
-    cls.kind: cls for cls in (Sinusoid, Constant, Step, Impulse, Noise)
+    "sinusoid": Sinusoid,
+    "constant": Constant,
+    "step": Step,
+    "impulse": Impulse,
+    Noise.kind: Noise,
 }
 """Every disturbance kind by its scenario name (``disturbance.terms.N.kind``)."""
 

@@ -39,7 +39,8 @@ from abc import ABC, abstractmethod
 from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from functools import singledispatch
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -120,30 +121,81 @@ class Path(ABC):
         return flat.reshape((*times.shape, 4, 2))
 
 
-PATH_KINDS = ("sinusoid", "circle", "figure_eight", "line", "waypoints")
-"""Codes of the path kinds in :func:`path_jet` (their index)."""
+class SinusoidPath(NamedTuple):
+    """``(x0 + vx t, y0 + amplitude sin(omega t))`` (m, m/s, m, m, rad/s)."""
+
+    x0: float
+    vx: float
+    y0: float
+    amplitude: float
+    omega: float
 
 
-def sinusoid_jet(p: Sequence[float], t: float) -> Jet:
-    """The sinusoid ``(x0 + vx t, y0 + a sin(w t))``; ``p = (x0, vx, y0, a, w)``."""
-    x0, vx, y0, a, w = p[0], p[1], p[2], p[3], p[4]
+class CirclePath(NamedTuple):
+    """The circle of ``radius`` about ``(cx, cy)`` at angular ``rate``, from ``phase``."""
+
+    cx: float
+    cy: float
+    radius: float
+    rate: float
+    phase: float
+
+
+class FigureEightPath(NamedTuple):
+    """The lemniscate ``(cx + a sin wt, cy + a/2 sin 2wt)``."""
+
+    cx: float
+    cy: float
+    amplitude: float
+    omega: float
+
+
+class LinePath(NamedTuple):
+    """The line from ``(x0, y0)`` at velocity ``(vx, vy)``."""
+
+    x0: float
+    y0: float
+    vx: float
+    vy: float
+
+
+class SplinePath(NamedTuple):
+    """A cubic spline in time through waypoints, then a straight line (:class:`_Spline`).
+
+    Attributes:
+        knots: the knot times (s).
+        coef: ``coef[i] = (y0x, y0y, bx, by, cx, cy, ex, ey)`` of the cubic on
+            ``[knots[i], knots[i+1]]``.
+        end: position and velocity ``(x, y, x', y')`` at the last knot.
+        end_time: the last knot's time (s).
+    """
+
+    knots: Any
+    coef: Any
+    end: Any
+    end_time: float
+
+
+def sinusoid_jet(p: SinusoidPath, t: float) -> Jet:
+    """The sinusoid ``(x0 + vx t, y0 + a sin(w t))``."""
+    x0, vx, y0, a, w = p.x0, p.vx, p.y0, p.amplitude, p.omega
     s, c = sin(w * t), cos(w * t)
     aw = a * w
     return (x0 + vx * t, y0 + a * s, vx, aw * c, 0.0, -aw * w * s, 0.0, -aw * w * w * c)
 
 
-def circle_jet(p: Sequence[float], t: float) -> Jet:
-    """The circle of radius r about (cx, cy) at angular rate k; ``p = (cx, cy, r, k, phase)``."""
-    cx, cy, r, k, phase = p[0], p[1], p[2], p[3], p[4]
+def circle_jet(p: CirclePath, t: float) -> Jet:
+    """The circle of radius r about (cx, cy) at angular rate k."""
+    cx, cy, r, k, phase = p.cx, p.cy, p.radius, p.rate, p.phase
     theta = phase + k * t
     c, s = cos(theta), sin(theta)
     rk, rk2, rk3 = r * k, r * k * k, r * k * k * k
     return (cx + r * c, cy + r * s, -rk * s, rk * c, -rk2 * c, -rk2 * s, rk3 * s, -rk3 * c)
 
 
-def figure_eight_jet(p: Sequence[float], t: float) -> Jet:
-    """The lemniscate ``(cx + a sin wt, cy + a/2 sin 2wt)``; ``p = (cx, cy, a, w)``."""
-    cx, cy, a, w = p[0], p[1], p[2], p[3]
+def figure_eight_jet(p: FigureEightPath, t: float) -> Jet:
+    """The lemniscate ``(cx + a sin wt, cy + a/2 sin 2wt)``."""
+    cx, cy, a, w = p.cx, p.cy, p.amplitude, p.omega
     s1, c1 = sin(w * t), cos(w * t)
     s2, c2 = sin(2.0 * w * t), cos(2.0 * w * t)
     aw, aw2, aw3 = a * w, a * w * w, a * w * w * w
@@ -159,18 +211,17 @@ def figure_eight_jet(p: Sequence[float], t: float) -> Jet:
     )
 
 
-def line_jet(p: Sequence[float], t: float) -> Jet:
-    """The line from (x0, y0) at velocity (vx, vy); ``p = (x0, y0, vx, vy)``."""
-    x0, y0, vx, vy = p[0], p[1], p[2], p[3]
+def line_jet(p: LinePath, t: float) -> Jet:
+    """The line from (x0, y0) at velocity (vx, vy)."""
+    x0, y0, vx, vy = p.x0, p.y0, p.vx, p.vy
     return (x0 + vx * t, y0 + vy * t, vx, vy, 0.0, 0.0, 0.0, 0.0)
 
 
-def spline_jet(
-    knots: Sequence[float], coef: Any, end: Sequence[float], end_time: float, t: float
-) -> Jet:
+def spline_jet(p: SplinePath, t: float) -> Jet:
     """The waypoint spline (:class:`_Spline`): ``coef[i]`` on ``[knots[i], knots[i+1]]``."""
-    if t >= end_time:
-        dt = t - end_time
+    knots, end = p.knots, p.end
+    if t >= p.end_time:
+        dt = t - p.end_time
         return (end[0] + end[2] * dt, end[1] + end[3] * dt, end[2], end[3], 0.0, 0.0, 0.0, 0.0)
     # bisect_right(knots, t) - 1, clipped at 0, written out so that it also compiles.
     lo, hi = 0, len(knots)
@@ -182,7 +233,7 @@ def spline_jet(
             lo = mid + 1
     i = max(lo - 1, 0)
     tau = t - knots[i]
-    c = coef[i]
+    c = p.coef[i]
     y0x, y0y, bx, by, cx, cy, ex, ey = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     return (
         y0x + (bx + (cx + ex * tau) * tau) * tau,
@@ -196,76 +247,63 @@ def spline_jet(
     )
 
 
-def path_jet(
-    kind: int,
-    params: Sequence[float],
-    knots: Sequence[float],
-    coef: Any,
-    end: Sequence[float],
-    end_time: float,
-    t: float,
-) -> Jet:
-    """The jet of the path of kind ``kind`` (:data:`PATH_KINDS`) at time ``t``."""
-    if kind == 0:
-        return sinusoid_jet(params, t)
-    if kind == 1:
-        return circle_jet(params, t)
-    if kind == 2:
-        return figure_eight_jet(params, t)
-    if kind == 3:
-        return line_jet(params, t)
-    return spline_jet(knots, coef, end, end_time, t)
+@singledispatch
+def path_jet(path: Any, t: float) -> Jet:
+    """The jet of a built-in path's shape (:class:`SinusoidPath` ... :class:`SplinePath`) at
+    time ``t``: what the compiled reference sampler evaluates."""
+    raise TypeError(f"not a built-in path: {type(path).__name__}")
+
+
+path_jet.register(SinusoidPath, sinusoid_jet)
+path_jet.register(CirclePath, circle_jet)
+path_jet.register(FigureEightPath, figure_eight_jet)
+path_jet.register(LinePath, line_jet)
+path_jet.register(SplinePath, spline_jet)
 
 
 class _Sinusoid(Path):
-    kind = 0
-
     def __init__(self, x0: float, vx: float, y0: float, amplitude: float, omega: float) -> None:
         self.name = "sinusoid"
-        self.params = (x0, vx, y0, amplitude, omega)
+        self.shape = SinusoidPath(x0, vx, y0, amplitude, omega)
         self.period = _TWO_PI / omega
 
     def jet(self, t: float) -> Jet:
-        return sinusoid_jet(self.params, t)
+        return sinusoid_jet(self.shape, t)
 
 
 class _Circle(Path):
-    kind = 1
-
     def __init__(
         self, center: tuple[float, float], radius: float, speed: float, phase: float
     ) -> None:
         self.name = "circle"
         rate = speed / radius
-        self.params = (center[0], center[1], radius, rate, phase)
+        self.shape = CirclePath(center[0], center[1], radius, rate, phase)
         self.period = _TWO_PI / rate
 
     def jet(self, t: float) -> Jet:
-        return circle_jet(self.params, t)
+        return circle_jet(self.shape, t)
 
 
 class _FigureEight(Path):
-    kind = 2
-
     def __init__(self, center: tuple[float, float], amplitude: float, period: float) -> None:
         self.name = "figure_eight"
-        self.params = (center[0], center[1], amplitude, _TWO_PI / period)
+        self.shape = FigureEightPath(center[0], center[1], amplitude, _TWO_PI / period)
         self.period = period
 
     def jet(self, t: float) -> Jet:
-        return figure_eight_jet(self.params, t)
+        return figure_eight_jet(self.shape, t)
 
 
 class _Line(Path):
-    kind = 3
-
     def __init__(self, start: tuple[float, float], heading: float, speed: float) -> None:
         self.name = "line"
-        self.params = (start[0], start[1], speed * math.cos(heading), speed * math.sin(heading))
+        self.shape = LinePath(
+            start[0], start[1], speed * math.cos(heading), speed * math.sin(heading)
+        )
         self.end_time = 0.0
 
     def jet(self, t: float) -> Jet:
-        return line_jet(self.params, t)
+        return line_jet(self.shape, t)
 
 
 class _Spline(Path):
@@ -274,9 +312,6 @@ class _Spline(Path):
     The natural end condition (``p'' = 0`` at both ends) makes the straight continuation
     after the last waypoint C2, so ``phi_r`` and ``v_r`` stay smooth there.
     """
-
-    kind = 4
-    params = ()
 
     def __init__(self, points: Array, speed: float) -> None:
         self.name = "waypoints"
@@ -298,23 +333,21 @@ class _Spline(Path):
         b = np.diff(points, axis=0) / h[:, None] - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
         c = m[:-1] / 2.0
         e = np.diff(m, axis=0) / (6.0 * h[:, None])
-        # Python lists: scalar indexing of lists is several times cheaper than of arrays.
-        self._knots: list[float] = knots.tolist()
-        self._coef: list[tuple[float, ...]] = [
-            (*points[i], *b[i], *c[i], *e[i]) for i in range(n - 1)
-        ]
+        coef = [(*points[i], *b[i], *c[i], *e[i]) for i in range(n - 1)]
         self.end_time = float(knots[-1])
         hl = float(h[-1])
-        y0x, y0y, bx, by, cx, cy, ex, ey = self._coef[-1]
-        self._end = (
+        y0x, y0y, bx, by, cx, cy, ex, ey = coef[-1]
+        end = (
             y0x + (bx + (cx + ex * hl) * hl) * hl,
             y0y + (by + (cy + ey * hl) * hl) * hl,
             bx + (2.0 * cx + 3.0 * ex * hl) * hl,
             by + (2.0 * cy + 3.0 * ey * hl) * hl,
         )
+        # Python lists: scalar indexing of lists is several times cheaper than of arrays.
+        self.shape = SplinePath(knots.tolist(), coef, end, self.end_time)
 
     def jet(self, t: float) -> Jet:
-        return spline_jet(self._knots, self._coef, self._end, self.end_time, t)
+        return spline_jet(self.shape, t)
 
 
 def sinusoid(
@@ -517,12 +550,7 @@ def reference_from_jet(
 
 
 def reference_block(
-    kind: int,
-    params: Any,
-    knots: Any,
-    coef: Any,
-    end: Any,
-    end_time: float,
+    path: Any,
     period: float,
     turn: float,
     inv_h: float,
@@ -535,10 +563,11 @@ def reference_block(
     dt: float,
     out: Any,
 ) -> None:
-    """``out[i] = reference at (k0 + i) dt`` for every row of ``out`` ``(n, 7)``, compiled."""
+    """``out[i] = reference at (k0 + i) dt`` for every row of ``out`` ``(n, 7)``, compiled:
+    the built-in ``path``'s jet (:func:`path_jet`) and the heading table."""
     for i in range(out.shape[0]):
         t = (k0 + i) * dt
-        jet = path_jet(kind, params, knots, coef, end, end_time, t)
+        jet = path_jet(path, t)
         r = reference_from_jet(jet, t, period, turn, inv_h, h, d, inv_d, phis, ws)
         for j in range(7):
             out[i, j] = r[j]
@@ -802,7 +831,7 @@ class PathReference:
     @property
     def compilable(self) -> bool:
         """Whether the path is a built-in one, whose jet :func:`path_jet` computes."""
-        return type(self.curve) in (_Sinusoid, _Circle, _FigureEight, _Line, _Spline)
+        return type(getattr(self.curve, "shape", None)) in path_jet.registry
 
     def compiled_args(self, t_end: float) -> tuple[Any, ...]:
         """Everything :func:`reference_block` needs to sample up to ``t_end`` (s) compiled.
@@ -814,18 +843,17 @@ class PathReference:
             raise TypeError(f"path {type(self.curve).__name__} has no compiled jet")
         if self._period is None and int(t_end * self._inv_h) + 1 >= len(self._phi):
             self._ensure(t_end)
-        curve = self.curve
-        knots = np.asarray(getattr(curve, "_knots", (0.0,)), dtype=np.float64)
-        coef = np.asarray(getattr(curve, "_coef", ((0.0,) * 8,)), dtype=np.float64)
-        end = np.asarray(getattr(curve, "_end", (0.0,) * 4), dtype=np.float64)
+        shape = self.curve.shape  # type: ignore[attr-defined]
+        if isinstance(shape, SplinePath):  # arrays, where Python indexes lists faster
+            shape = SplinePath(
+                np.asarray(shape.knots, dtype=np.float64),
+                np.asarray(shape.coef, dtype=np.float64),
+                np.asarray(shape.end, dtype=np.float64),
+                float(shape.end_time),
+            )
         table = self._table()
         return (
-            int(curve.kind),  # type: ignore[attr-defined]
-            np.asarray(curve.params or (0.0,), dtype=np.float64),  # type: ignore[attr-defined]
-            knots,
-            coef,
-            end,
-            float(curve.end_time),
+            shape,
             *table[:6],
             np.frombuffer(self._phi, dtype=np.float64),
             np.frombuffer(self._w, dtype=np.float64),

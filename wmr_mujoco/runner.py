@@ -35,7 +35,14 @@ from wmr_mujoco.recording import (
     start_writer_process,
 )
 from wmr_mujoco.reference import PathReference
-from wmr_mujoco.sim import Recorder, RecorderError, SimResult, simulate
+from wmr_mujoco.sim import (
+    Member,
+    Recorder,
+    RecorderError,
+    SimResult,
+    simulate,
+    simulate_population,
+)
 
 
 @dataclass(frozen=True)
@@ -199,18 +206,9 @@ def run(
                     if live
                     else None
                 )
-                common = _recording_options(scn, parts) if logging or live else {}
                 if logging and out is not None:
                     mcap_path = out / "run.mcap"
-                    log_args: dict[str, Any] = {
-                        "metadata": metadata(scn, kind),
-                        "attachments": {
-                            "model.xml": parts.model_xml.encode(),
-                            "scenario.toml": (scenario_text or scn.to_toml()).encode(),
-                            "scenario.resolved.toml": scn.to_toml().encode(),
-                        },
-                        **common,
-                    }
+                    log_args = _log_args(scn, parts, kind, scenario_text)
                     # Encoding the log costs about what the simulation does; a writer process
                     # does it on another core unless the same recorder serves a live view.
                     recorder: McapRecorder | BackgroundMcapRecorder
@@ -225,7 +223,8 @@ def run(
                     recorders.append(recorder)
                     files.append(mcap_path)
                 elif live_opts is not None:
-                    recorders.append(stack.enter_context(LiveStreamer(live=live_opts, **common)))
+                    scene = _recording_options(scn, parts)
+                    recorders.append(stack.enter_context(LiveStreamer(live=live_opts, **scene)))
                 result = simulate(
                     parts.plant,
                     parts.controller,
@@ -241,9 +240,7 @@ def run(
             if result is None:
                 raise
             log_error = log_error or exc
-        summary = {"scenario": scn.name, **result.summary}
-        if log_error is not None:
-            summary["log_error"] = str(log_error)
+        summary = _summary(scn, result, log_error)
         if out is not None:
             write_json(out / "summary.json", summary)
             files.append(out / "summary.json")
@@ -271,3 +268,80 @@ def _recording_options(scn: Scenario, parts: Parts) -> dict[str, Any]:
         "d": scn.robot.d,
         "reference_path": parts.reference.path(scn.sim.duration),
     }
+
+
+def run_population(
+    scenarios: Sequence[Scenario],
+    out_dirs: Sequence[Path | None] | None = None,
+    *,
+    log: bool | None = None,
+    keep_signals: bool = False,
+    threads: int = 1,
+    compiled: bool | None = None,
+    progress: bool | None = False,
+) -> list[RunOutcome | Exception]:
+    """Run ``scenarios`` as one population (:func:`~wmr_mujoco.sim.simulate_population`):
+    the runs whose compiled types agree are stepped by one call, on ``threads`` threads.
+
+    With ``out_dirs[i]``, run ``i`` writes its ``run.mcap`` (in this process; ``log``
+    defaults to the scenario's ``output.log``) and ``summary.json`` there, as :func:`run`
+    does. ``keep_signals`` keeps every run's rows
+    in its result (else only its summary: a population's memory then grows with its
+    size, not with its runs' length). A run that cannot be built is its exception in the
+    list, in its place; the others run.
+    """
+    dirs = list(out_dirs) if out_dirs is not None else [None] * len(scenarios)
+    outcomes: list[RunOutcome | Exception | None] = [None] * len(scenarios)
+    members: dict[int, Member] = {}
+    files: dict[int, list[Path]] = {}
+    with ExitStack() as stack:
+        for i, (scn, out) in enumerate(zip(scenarios, dirs, strict=True)):
+            try:
+                parts = build(scn)
+                recorders: list[Recorder] = []
+                files[i] = []
+                if out is not None:
+                    out.mkdir(parents=True, exist_ok=True)
+                    if scn.output["log"] if log is None else log:
+                        recorders.append(stack.enter_context(_log_recorder(scn, parts, out)))
+                        files[i].append(out / "run.mcap")
+                members[i] = Member(parts.plant, parts.controller, parts.reference,
+                                    parts.disturbance, scn.sim, recorders=recorders,
+                                    compiled=compiled, keep_signals=keep_signals)  # fmt: skip
+            except Exception as exc:
+                outcomes[i] = exc
+        results = simulate_population(list(members.values()), threads=threads, progress=progress)
+    for i, result in zip(members, results, strict=True):
+        scn, out = scenarios[i], dirs[i]
+        summary = _summary(scn, result, result.recorder_error)
+        if out is not None:
+            write_json(out / "summary.json", summary)
+            files[i].append(out / "summary.json")
+        outcomes[i] = RunOutcome(result, summary, out, files[i])
+    return [o if o is not None else RuntimeError("not run") for o in outcomes]
+
+
+def _log_recorder(scn: Scenario, parts: Parts, out: Path) -> McapRecorder:
+    """The in-process log of a run of ``scn`` in ``out``."""
+    return McapRecorder(out / "run.mcap", **_log_args(scn, parts, scn.plant, None))
+
+
+def _log_args(scn: Scenario, parts: Parts, plant: str, scenario_text: str | None) -> dict[str, Any]:
+    """The metadata, attachments and scene of a run's log."""
+    return {
+        "metadata": metadata(scn, plant),
+        "attachments": {
+            "model.xml": parts.model_xml.encode(),
+            "scenario.toml": (scenario_text or scn.to_toml()).encode(),
+            "scenario.resolved.toml": scn.to_toml().encode(),
+        },
+        **_recording_options(scn, parts),
+    }
+
+
+def _summary(scn: Scenario, result: SimResult, log_error: BaseException | None) -> dict[str, Any]:
+    """``summary.json`` of a run: the scenario's name, the result's summary, a log error."""
+    summary = {"scenario": scn.name, **result.summary}
+    if log_error is not None:
+        summary["log_error"] = str(log_error)
+    return summary

@@ -115,3 +115,69 @@ def test_without_the_plugin_the_name_is_unknown(tmp_path: Path):
     )  # fmt: skip
     assert proc.returncode == 2
     assert "controller.type" in proc.stderr and "tiny" in proc.stderr
+
+
+# --------------------------------------------------------------------------- compiled
+EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "compiled_plugin"
+
+COMPILED_CHECK = """
+import numpy as np
+from wmr_mujoco import config, runner
+from wmr_mujoco.control import StepController, make_controller
+from wmr_mujoco.sim import simulate
+from wmr_mujoco.sim.simulate import loop_mode
+
+scn = config.load("paper-disturbance", ["controller.type=pd", "controller.options={kp = 40.0}",
+                                        "sim.duration=3"])
+rows = []
+for compiled in (True, False):
+    parts = runner.build(scn)
+    assert isinstance(parts.controller, StepController), parts.controller
+    assert loop_mode(parts.controller, compiled) == (compiled, None)
+    result = simulate(parts.plant, parts.controller, parts.reference, parts.disturbance,
+                      scn.sim, compiled=compiled)
+    rows.append(result.signals.rows)
+np.testing.assert_array_equal(rows[0], rows[1])
+print(len(rows[0]), float(np.abs(rows[0][:, 30]).max()))
+"""
+
+
+@pytest.fixture(scope="module")
+def compiled_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The documented compiled plugin (``docs/examples/compiled_plugin``), pip-installed."""
+    target = tmp_path_factory.mktemp("compiled_site")
+    cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
+           str(target), str(EXAMPLE)]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    assert list(target.glob("wmr_pd_plugin-*.dist-info"))
+    return target
+
+
+def test_the_documented_compiled_plugin_runs_compiled_with_its_python_numbers(
+    compiled_site: Path,
+) -> None:
+    """Installed through its entry point, the example is a StepController: the loop runs it
+    compiled, and the compiled rows are the interpreted ones bit for bit."""
+    env = {**os.environ, "PYTHONPATH": str(compiled_site)}
+    proc = subprocess.run([sys.executable, "-c", COMPILED_CHECK], capture_output=True,
+                          text=True, env=env, timeout=600, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    steps, peak = proc.stdout.split()
+    assert int(steps) == 3000 and float(peak) > 0.1  # its torques drove the robot
+
+
+def test_the_documented_compiled_plugin_runs_from_the_command_line(
+    compiled_site: Path, tmp_path: Path
+) -> None:
+    env = {**os.environ, "PYTHONPATH": str(compiled_site)}
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_mujoco.cli", "run", "paper-nominal",
+         "--set", "controller.type=pd", "--set", "controller.options={kp = 40.0}",
+         "--set", "sim.duration=10", "--no-plots", "--set", "output.log=false",
+         "--out", str(out)],
+        capture_output=True, text=True, env=env, timeout=600, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is False and summary["position_error_rms_last10s_m"] < 0.5

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from wmr_mujoco import config, runner
-from wmr_mujoco.control import TwoLoopController
+from wmr_mujoco.control import TwoLoop, TwoLoopController, two_loop_step
+from wmr_mujoco.control.protocol import control_step
 from wmr_mujoco.recording import load
 from wmr_mujoco.reference import make_reference, reference_block
 from wmr_mujoco.sim import kernel, loop, simulate
@@ -191,7 +192,9 @@ def test_one_loop_one_row_writer() -> None:
     names = {key.rsplit(".", 1)[-1] for key in found}
     assert {"control_period", "write_row", "sense", "divergence", "two_loop_step"} <= names
     assert {"velocity_command", "sliding_mode_step", "computed_torque_step", "d_hat_step"} <= names
-    assert "control_step" not in names  # its compiled meaning is two_loop_step
+    # The loop's call into the controller is a seam: for the built-in configuration its
+    # meaning, compiled or not, is two_loop_step.
+    assert kernel.is_seam(control_step) and control_step.dispatch(TwoLoop) is two_loop_step
 
 
 def test_the_cache_key_covers_what_the_loop_inlines_and_nothing_else() -> None:

@@ -227,7 +227,9 @@ def _check_options(
     for key, value in options.items():
         if key not in allowed:
             raise unknown_key(f"{prefix}.{key}", [f"{prefix}.{k}" for k in allowed])
-        check = _BY_ANNOTATION.get(str(allowed[key].annotation), _check_loose)
+        annotation = allowed[key].annotation  # a NamedTuple's is a ForwardRef
+        name = getattr(annotation, "__forward_arg__", str(annotation))
+        check = _BY_ANNOTATION.get(name, _check_loose)
         clean[key] = check(f"{prefix}.{key}", value)
     return clean
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from wmr_mujoco.control.protocol import Controller, ControlOutput
+from wmr_mujoco.control.protocol import Controller, ControlOutput, StepController, control_step
 from wmr_mujoco.control.registry import (
     BUILTIN_CONTROLLERS,
     D_HAT_LAWS,
@@ -17,7 +17,7 @@ from wmr_mujoco.control.registry import (
 from wmr_mujoco.control.two_loop import (
     AdaptiveKinematicController,
     KinematicCommand,
-    TwoLoopConfig,
+    TwoLoop,
     TwoLoopController,
     TwoLoopState,
     two_loop_step,
@@ -34,11 +34,13 @@ __all__ = [
     "ControllerSpec",
     "KinematicCommand",
     "KinematicGains",
+    "StepController",
     "TorqueGains",
-    "TwoLoopConfig",
+    "TwoLoop",
     "TwoLoopController",
     "TwoLoopState",
     "available_controllers",
+    "control_step",
     "make_controller",
     "two_loop_step",
 ]

@@ -25,9 +25,19 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from wmr_mujoco.control.protocol import Controller, Pair
-from wmr_mujoco.control.two_loop import TwoLoopConfig, TwoLoopController
-from wmr_mujoco.laws.codes import DHatLaw, Feedback, Realisation, TorqueLaw, names, parse
-from wmr_mujoco.laws.sliding import ComputedTorqueConfig, SlidingModeConfig
+from wmr_mujoco.control.two_loop import TwoLoop, TwoLoopController
+from wmr_mujoco.laws.codes import DHatLaw, names, parse
+from wmr_mujoco.laws.sliding import (
+    BoundaryFeedback,
+    ComputedTorqueConfig,
+    Drop,
+    Filtered,
+    Implicit,
+    LinearFeedback,
+    Naive,
+    SignFeedback,
+    SlidingModeConfig,
+)
 from wmr_mujoco.laws.tracking import KinematicConfig
 from wmr_mujoco.names import DynamicModel
 from wmr_mujoco.params import RobotParams
@@ -36,8 +46,9 @@ ENTRY_POINT_GROUP = "wmr_mujoco.controllers"
 
 D_HAT_LAWS: tuple[str, ...] = names(DHatLaw)
 """Scenario names of the ``d_hat`` laws (``controller.kinematic.d_hat_law``)."""
-REALISATIONS: tuple[str, ...] = names(Realisation)
-"""Scenario names of the realisations of eq. 22 (``controller.torque.realisation``)."""
+REALISATIONS: tuple[str, ...] = ("implicit", "drop", "naive", "filtered")
+"""Scenario names of the realisations of eq. 22 (``controller.torque.realisation``), in the
+order of :mod:`wmr_mujoco.laws.sliding`."""
 
 
 @dataclass(frozen=True)
@@ -112,56 +123,58 @@ def _pair(x: Any) -> Pair:
     return (float(x[0]), float(x[1]))
 
 
-def two_loop_config(
-    spec: ControllerSpec, torque_law: TorqueLaw, feedback: Feedback
-) -> TwoLoopConfig:
-    """The :class:`TwoLoopConfig` of a built-in controller from its specification."""
+def realisation(name: str, filter_bandwidth: float) -> Any:
+    """The realisation of eq. 22 named ``name`` (:data:`REALISATIONS`)."""
+    if name == "filtered":
+        return Filtered(float(filter_bandwidth))
+    return {"implicit": Implicit(), "drop": Drop(), "naive": Naive()}[name]
+
+
+def two_loop_config(spec: ControllerSpec, feedback: Any) -> TwoLoop:
+    """The :class:`TwoLoop` of a built-in sliding-mode controller with the feedback law
+    ``feedback`` (eq. 21's :class:`LinearFeedback` is the paper's ASMC), or of the
+    computed-torque baseline with ``feedback=None``."""
     k, g = spec.kinematic, spec.torque
     coef = spec.nominal.coefficients(spec.model)
     saturate = g.tau_max > 0.0
     tau_max = float(g.tau_max) if saturate else 0.0
     kinematic = KinematicConfig(float(k.k1), float(k.k2), DHatLaw(parse(DHatLaw, k.d_hat_law)))
-    sliding = SlidingModeConfig(
-        model=coef,
-        lam=_pair(g.lam),
-        K=_pair(g.K),
-        K_d=_pair(g.K_d),
-        k_s=_pair(g.k_s),
-        boundary_layer=_pair(g.boundary_layer),
-        filter_bandwidth=float(g.filter_bandwidth),
-        tau_max=tau_max,
-        feedback=feedback,
-        realisation=Realisation(parse(Realisation, g.realisation)),
-        estimate=feedback == Feedback.LINEAR,
-        saturate=saturate,
-    )
-    computed = ComputedTorqueConfig(coef, _pair(g.kp), _pair(g.ki), tau_max, saturate)
-    return TwoLoopConfig(kinematic, torque_law, sliding, computed, float(k.d_hat0),
-                         _pair(g.tau_d_hat0))  # fmt: skip
+    torque: Any
+    if feedback is None:
+        torque = ComputedTorqueConfig(coef, _pair(g.kp), _pair(g.ki), tau_max, saturate)
+    else:
+        torque = SlidingModeConfig(
+            model=coef,
+            lam=_pair(g.lam),
+            feedback=feedback,
+            realisation=realisation(g.realisation, g.filter_bandwidth),
+            tau_max=tau_max,
+            saturate=saturate,
+        )
+    return TwoLoop(kinematic, torque, float(k.d_hat0), _pair(g.tau_d_hat0))
 
 
 def make_asmc(spec: ControllerSpec) -> Controller:
     """The paper's adaptive sliding-mode controller (eqs. 9-10 and 12-23)."""
-    return TwoLoopController("asmc", two_loop_config(spec, TorqueLaw.SLIDING_MODE, Feedback.LINEAR))
+    feedback = LinearFeedback(_pair(spec.torque.K), _pair(spec.torque.K_d))
+    return TwoLoopController("asmc", two_loop_config(spec, feedback))
 
 
 def make_smc(spec: ControllerSpec) -> Controller:
     """Classic sliding-mode torque loop (eq. 19) under the adaptive kinematic loop."""
-    return TwoLoopController("smc", two_loop_config(spec, TorqueLaw.SLIDING_MODE, Feedback.SIGN))
+    return TwoLoopController("smc", two_loop_config(spec, SignFeedback(_pair(spec.torque.k_s))))
 
 
 def make_smc_boundary(spec: ControllerSpec) -> Controller:
     """Boundary-layer sliding-mode torque loop under the adaptive kinematic loop."""
-    return TwoLoopController(
-        "smc_boundary", two_loop_config(spec, TorqueLaw.SLIDING_MODE, Feedback.BOUNDARY)
-    )
+    g = spec.torque
+    feedback = BoundaryFeedback(_pair(g.k_s), _pair(g.boundary_layer))
+    return TwoLoopController("smc_boundary", two_loop_config(spec, feedback))
 
 
 def make_computed_torque(spec: ControllerSpec) -> Controller:
     """Computed-torque baseline under the adaptive kinematic loop."""
-    return TwoLoopController(
-        "computed_torque", two_loop_config(spec, TorqueLaw.COMPUTED_TORQUE, Feedback.LINEAR)
-    )
+    return TwoLoopController("computed_torque", two_loop_config(spec, None))
 
 
 ControllerFactory = Callable[[ControllerSpec], Controller]

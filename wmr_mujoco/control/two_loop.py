@@ -1,51 +1,55 @@
 """The paper's two-loop controller (Fig. 2): kinematic loop -> ``v*`` -> torque loop -> ``tau``.
 
 :func:`two_loop_step` is the one place the two loops are put together: eq. 9 with the
-``d_hat`` law of eq. 10 (:mod:`wmr_mujoco.laws.tracking`), then the sliding-mode torque loop
-of eqs. 12-23 or the computed-torque baseline (:mod:`wmr_mujoco.laws.sliding`). It is a pure
-function of a :class:`TwoLoopConfig` and a :class:`TwoLoopState`, so the step loop runs it
-compiled; :class:`TwoLoopController` wraps it as a :class:`~.protocol.Controller` object for
-Python callers (MuJoCo's control callback, tests, plugins that reuse it).
+``d_hat`` law of eq. 10 (:mod:`wmr_mujoco.laws.tracking`), then the torque loop of the
+controller's :class:`TwoLoop` configuration: the sliding-mode loop of eqs. 12-23
+(:class:`~wmr_mujoco.laws.sliding.SlidingModeConfig`) or the computed-torque baseline
+(:class:`~wmr_mujoco.laws.sliding.ComputedTorqueConfig`), chosen by its type
+(:func:`torque_step`). It is a pure function of a :class:`TwoLoop` and a
+:class:`TwoLoopState`, registered as the :func:`~wmr_mujoco.control.protocol.control_step`
+of :class:`TwoLoop`, so the step loop runs it compiled; :class:`TwoLoopController` (a
+:class:`~.protocol.StepController`) is also a :class:`~.protocol.Controller` object for Python
+callers (MuJoCo's control callback, tests, plugins that reuse it).
 """
 
 from __future__ import annotations
 
+from functools import singledispatch
 from typing import Any, NamedTuple
 
-from wmr_mujoco.control.protocol import ControlOutput, Pair, Triple
-from wmr_mujoco.laws.codes import DHatLaw, TorqueLaw, parse
+from wmr_mujoco.control.protocol import ControlOutput, Pair, StepController, Triple, control_step
+from wmr_mujoco.laws.codes import DHatLaw, parse
 from wmr_mujoco.laws.sliding import (
     ComputedTorqueConfig,
     SlidingModeConfig,
     SlidingModeState,
+    TorqueOutput,
     computed_torque_step,
     initial_state,
     sliding_mode_step,
 )
 from wmr_mujoco.laws.tracking import KinematicConfig, d_hat_step, velocity_command
-from wmr_mujoco.reference import ReferenceSample
 
 Row = Any
 """A reference sample as 7 floats ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')`` (a tuple or a
 row of the step loop's reference block)."""
 
+TorqueConfig = SlidingModeConfig | ComputedTorqueConfig
+"""A torque loop: eqs. 12-23, or the computed-torque baseline."""
 
-class TwoLoopConfig(NamedTuple):
+
+class TwoLoop(NamedTuple):
     """A built-in controller: the kinematic loop and one torque loop.
 
     Attributes:
         kinematic: gains and ``d_hat`` law of eqs. 9-10.
-        torque_law: which torque loop runs.
-        sliding: the sliding-mode loop's configuration (used for ``SLIDING_MODE``).
-        computed: the computed-torque loop's (used for ``COMPUTED_TORQUE``).
+        torque: the torque loop (:data:`TorqueConfig`); its type chooses the law.
         d_hat0: initial estimate of ``d`` (m).
         tau_d_hat0: initial disturbance estimate (N m).
     """
 
     kinematic: KinematicConfig
-    torque_law: TorqueLaw
-    sliding: SlidingModeConfig
-    computed: ComputedTorqueConfig
+    torque: Any
     d_hat0: float
     tau_d_hat0: Pair
 
@@ -55,22 +59,61 @@ class TwoLoopState(NamedTuple):
 
     Attributes:
         d_hat: estimate of ``d`` (eq. 10), m.
-        sliding: the sliding-mode loop's memory (``tau_d_hat``, ``int e_v``, ...).
-        integral: the computed-torque loop's ``int e_v``.
+        torque: the torque loop's memory: a
+            :class:`~wmr_mujoco.laws.sliding.SlidingModeState` (``tau_d_hat``, ``int e_v``,
+            ...), or the computed-torque loop's ``int e_v``.
     """
 
     d_hat: float
-    sliding: SlidingModeState
-    integral: Pair
+    torque: Any
 
 
-def initial(cfg: TwoLoopConfig) -> TwoLoopState:
+@singledispatch
+def initial_torque_state(cfg: Any, tau_d_hat0: Pair) -> Any:
+    """The torque loop's memory at t = 0 for the configuration ``cfg``."""
+    raise TypeError(f"not a torque loop: {cfg!r}")
+
+
+@initial_torque_state.register
+def _(cfg: SlidingModeConfig, tau_d_hat0: Pair) -> SlidingModeState:
+    return initial_state(cfg, tau_d_hat0)
+
+
+@initial_torque_state.register
+def _(cfg: ComputedTorqueConfig, tau_d_hat0: Pair) -> Pair:
+    return (0.0, 0.0)
+
+
+@singledispatch
+def torque_step(
+    cfg: Any, state: Any, dt: float, v: Pair, v_star: Pair, v_star_dot: Pair
+) -> tuple[TorqueOutput, Any]:
+    """One period of the torque loop ``cfg`` from its memory ``state``."""
+    raise TypeError(f"not a torque loop: {cfg!r}")
+
+
+@torque_step.register
+def _(
+    cfg: SlidingModeConfig, state: Any, dt: float, v: Pair, v_star: Pair, v_star_dot: Pair
+) -> tuple[TorqueOutput, Any]:
+    return sliding_mode_step(cfg, state, dt, v, v_star, v_star_dot)
+
+
+@torque_step.register
+def _(
+    cfg: ComputedTorqueConfig, state: Any, dt: float, v: Pair, v_star: Pair, v_star_dot: Pair
+) -> tuple[TorqueOutput, Any]:
+    return computed_torque_step(cfg, state, dt, v, v_star, v_star_dot)
+
+
+def initial(cfg: TwoLoop) -> TwoLoopState:
     """The state at t = 0 (``d_hat0``, ``tau_d_hat0``, zero integrals and memories)."""
-    return TwoLoopState(cfg.d_hat0, initial_state(cfg.tau_d_hat0), (0.0, 0.0))
+    return TwoLoopState(cfg.d_hat0, initial_torque_state(cfg.torque, cfg.tau_d_hat0))
 
 
+@control_step.register
 def two_loop_step(
-    cfg: TwoLoopConfig, state: TwoLoopState, dt: float, t: float, pose: Triple, v: Pair, ref: Row
+    cfg: TwoLoop, state: TwoLoopState, dt: float, t: float, pose: Triple, v: Pair, ref: Row
 ) -> tuple[ControlOutput, TwoLoopState]:
     """One control period of ``dt`` (s): eq. 9, the torque loop, then eq. 10's update.
 
@@ -82,58 +125,31 @@ def two_loop_step(
     e, v_star, v_star_dot = velocity_command(
         pose, v, q_r, v_r, (ref[5], ref[6]), state.d_hat, cfg.kinematic
     )
-    if cfg.torque_law == TorqueLaw.SLIDING_MODE:
-        tq, sliding = sliding_mode_step(cfg.sliding, state.sliding, dt, v, v_star, v_star_dot)
-        integral = state.integral
-    else:
-        tq, integral = computed_torque_step(cfg.computed, state.integral, dt, v, v_star, v_star_dot)
-        sliding = state.sliding
+    tq, torque_state = torque_step(cfg.torque, state.torque, dt, v, v_star, v_star_dot)
     d_hat = d_hat_step(cfg.kinematic.law, state.d_hat, e[2], v[0], v_r[0], dt)
     out = ControlOutput(
         tq.tau, tq.tau_eq, tq.tau_fb, tq.tau_comp, e, v_star, v_star_dot, tq.s, state.d_hat,
         tq.tau_d_hat,
     )  # fmt: skip
-    return out, TwoLoopState(d_hat, sliding, integral)
+    return out, TwoLoopState(d_hat, torque_state)
 
 
-def sample_row(ref: ReferenceSample) -> tuple[float, ...]:
-    """A :class:`ReferenceSample` as the 7 floats :func:`two_loop_step` takes."""
-    return (*ref.q.tolist(), *ref.v.tolist(), *ref.v_dot.tolist())
+class TwoLoopController(StepController):
+    """A built-in controller: its :class:`TwoLoop` configuration and :func:`two_loop_step`,
+    which the step loop runs compiled."""
 
-
-class TwoLoopController:
-    """A built-in controller as a :class:`~.protocol.Controller` object.
-
-    The step loop takes :attr:`config` and :attr:`state` and runs :func:`two_loop_step`
-    compiled; :meth:`compute` runs the same function from Python.
-    """
-
-    def __init__(self, name: str, config: TwoLoopConfig) -> None:
-        self.name = name
-        self.config = config
-        self.state = initial(config)
-        self.dt = 1e-3
-
-    def reset(self, dt: float) -> None:
-        if not dt > 0:
-            raise ValueError(f"control period must be > 0, got {dt!r}")
-        self.dt = float(dt)
-        self.state = initial(self.config)
-
-    def compute(self, t: float, pose: Triple, v: Pair, ref: ReferenceSample) -> ControlOutput:
-        out, self.state = two_loop_step(self.config, self.state, self.dt, t, pose, v,
-                                        sample_row(ref))  # fmt: skip
-        return out
+    def __init__(self, name: str, config: TwoLoop) -> None:
+        super().__init__(name, config, initial)
 
     def adaptive_state(self) -> dict[str, Any]:
         s = self.state
-        if self.config.torque_law == TorqueLaw.COMPUTED_TORQUE:
-            return {"d_hat": s.d_hat, "integral_e_v": list(s.integral)}
-        return {
-            "d_hat": s.d_hat,
-            "tau_d_hat": list(s.sliding.tau_d_hat),
-            "integral_e_v": list(s.sliding.integral),
-        }
+        if isinstance(s.torque, SlidingModeState):
+            return {
+                "d_hat": s.d_hat,
+                "tau_d_hat": list(s.torque.tau_d_hat),
+                "integral_e_v": list(s.torque.integral),
+            }
+        return {"d_hat": s.d_hat, "integral_e_v": list(s.torque)}
 
 
 class KinematicCommand(NamedTuple):

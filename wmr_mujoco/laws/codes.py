@@ -1,4 +1,9 @@
-"""The choices the laws branch on, as ``IntEnum`` codes (a scenario writes the lower-case name)."""
+"""The one choice the laws branch on as a code: the ``d_hat`` law of eq. 10 (a scenario writes
+its lower-case name).
+
+The laws that change the structure of the computation (the feedback term, the realisation of
+eq. 22, the torque loop itself) are types of their own (:mod:`.sliding`), not codes; eq. 10's
+variants differ by a sign and a hold, which a code states as plainly."""
 
 from __future__ import annotations
 
@@ -14,40 +19,6 @@ class DHatLaw(IntEnum):
     """Eq. 10 as printed, ``+ u_r sin^2 e3``: runs away when started above the true ``d``."""
     FIXED = 2
     """``d_hat`` held at its initial value: a non-adaptive kinematic loop."""
-
-
-class Feedback(IntEnum):
-    """The feedback term of the sliding-mode torque loop."""
-
-    LINEAR = 0
-    """``K s`` (eq. 21) with the disturbance estimator: the paper's ASMC, eq. 22."""
-    SIGN = 1
-    """``k_s sgn(s)`` (eq. 18): classic sliding mode, eq. 19."""
-    BOUNDARY = 2
-    """``k_s sat(s / phi)``: eq. 18 with a boundary layer of width ``phi``."""
-
-
-class Realisation(IntEnum):
-    """How the ``e_v''/(2 Lambda)`` term of eqs. 15, 19 and 22 is discretised (it is implicit
-    in the torque being computed: ``docs/modelling.md#eq-22-realisation``)."""
-
-    IMPLICIT = 0
-    """Solve the discrete equation for the coming period's acceleration (default)."""
-    DROP = 1
-    """Leave the term out."""
-    NAIVE = 2
-    """Previous-step finite differences of ``e_v``: diverges within milliseconds."""
-    FILTERED = 3
-    """Cascaded first-order "dirty derivative" filters of ``e_v``."""
-
-
-class TorqueLaw(IntEnum):
-    """The torque loop of a built-in two-loop controller."""
-
-    SLIDING_MODE = 0
-    """Eqs. 12-23 (asmc, smc, smc_boundary)."""
-    COMPUTED_TORQUE = 1
-    """A computed-torque PI law on the velocity error (a baseline, not in the paper)."""
 
 
 def code_name(code: IntEnum) -> str:

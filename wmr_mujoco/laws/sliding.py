@@ -14,13 +14,17 @@ Per velocity channel ``j`` (``u`` and ``w``), with the velocity error ``e_v = v*
 Every law is written as the acceleration ``a = E1 tau`` it asks of the nominal model and
 turned into torques by ``tau = B^{-1} (M a + C(v) v)`` (:func:`~.dynamics.torque`).
 
+The feedback term is a type of its own (:class:`LinearFeedback`, :class:`SignFeedback`,
+:class:`BoundaryFeedback`), and so is each realisation of eq. 22 below; the functions
+that differ between them are ``functools.singledispatch`` functions of that argument, so
+the compiled loop is specialised for the law it runs (``wmr_mujoco.sim.kernel``).
+
 **The ``e_v''`` term is an algebraic loop** (``docs/modelling.md#eq-22-realisation``): ``s``
 holds ``e_v' = v*' - v'`` and ``v'`` depends on the torque being computed, so eq. 22 is
-implicit in ``tau``. :class:`~.codes.Realisation` chooses its discretisation at control
-period ``dt``:
+implicit in ``tau``. The realisation chooses its discretisation at control period ``dt``:
 
-- ``IMPLICIT`` (default): solve the discrete equation for the acceleration ``a`` of the
-  coming period. The actual acceleration is ``a + rho``, where ``rho`` (the effect of
+- :class:`Implicit` (default): solve the discrete equation for the acceleration ``a`` of
+  the coming period. The actual acceleration is ``a + rho``, where ``rho`` (the effect of
   ``tau_d``, model error and Coriolis error) is estimated from the last period,
   ``rho_hat = (v_k - v_{k-1})/dt - a_{k-1}``. With ``e_v'(k) = v*'(k) - a`` and
   ``e_v''(k) = (e_v'(k) - e_v'(k-1))/dt``, eq. 22 becomes linear in ``a``::
@@ -30,25 +34,92 @@ period ``dt``:
 
   and ``s = v*' - a + 2 Lambda e_v + Lambda^2 int e_v``. For the switching laws the
   surface is predicted with the feedback left out, then the switching term is added.
-- ``DROP``: the same without the ``e_v''/(2 Lambda)`` term (``c = 0``).
-- ``NAIVE``: previous-step finite differences of ``e_v`` (diverges within milliseconds:
-  a parasitic discrete root near z = -21).
-- ``FILTERED``: ``e_v'`` and ``e_v''`` from cascaded first-order "dirty derivative" filters
-  of bandwidth ``filter_bandwidth`` (rad/s); stable near 100 rad/s, diverges at 200-300.
+- :class:`Drop`: the same without the ``e_v''/(2 Lambda)`` term (``c = 0``).
+- :class:`Naive`: previous-step finite differences of ``e_v`` (diverges within
+  milliseconds: a parasitic discrete root near z = -21).
+- :class:`Filtered`: ``e_v'`` and ``e_v''`` from cascaded first-order "dirty derivative"
+  filters of bandwidth ``bandwidth`` (rad/s); stable near 100 rad/s, diverges at 200-300.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from functools import singledispatch
+from typing import Any, NamedTuple
 
-from wmr_mujoco.laws.codes import Feedback, Realisation
 from wmr_mujoco.laws.dynamics import Coefficients, acceleration, e1, e1_inverse, e1_transpose
 from wmr_mujoco.laws.dynamics import torque as torque_for
 from wmr_mujoco.laws.scalar import clip, sat, sgn
 
 Pair = tuple[float, float]
-Memory = tuple[float, float, float, float]
-"""The ``NAIVE``/``FILTERED`` state of one channel: ``(e_v, e_v', filter 1, filter 2)``."""
+
+
+# ----------------------------------------------------------------------- the feedback laws
+class LinearFeedback(NamedTuple):
+    """Eq. 21's ``K s`` with the disturbance estimator of eq. 23: the paper's ASMC (eq. 22).
+
+    Attributes:
+        K: gain per channel (1/s).
+        K_d: estimator gain of eq. 23 per channel.
+    """
+
+    K: Pair
+    K_d: Pair
+
+
+class SignFeedback(NamedTuple):
+    """Eq. 18's ``k_s sgn(s)``: classic sliding mode (eq. 19), no estimator.
+
+    Attributes:
+        k_s: switching gain per channel (m/s^2, rad/s^2).
+    """
+
+    k_s: Pair
+
+
+class BoundaryFeedback(NamedTuple):
+    """Eq. 18 with a boundary layer, ``k_s sat(s / phi)``, no estimator.
+
+    Attributes:
+        k_s: switching gain per channel (m/s^2, rad/s^2).
+        boundary_layer: width ``phi`` per channel (units of ``s``).
+    """
+
+    k_s: Pair
+    boundary_layer: Pair
+
+
+Feedback = LinearFeedback | SignFeedback | BoundaryFeedback
+
+
+# ----------------------------------------------------------------------- the realisations
+class Implicit(NamedTuple):
+    """Eq. 22 solved for the coming period's acceleration (module docstring; the default)."""
+
+
+class Drop(NamedTuple):
+    """Eq. 22 without its ``e_v''/(2 Lambda)`` term."""
+
+
+class Naive(NamedTuple):
+    """Previous-step finite differences of ``e_v`` (diverges within milliseconds)."""
+
+
+class Filtered(NamedTuple):
+    """Cascaded dirty-derivative filters of ``e_v``.
+
+    Attributes:
+        bandwidth: the filters' bandwidth (rad/s).
+    """
+
+    bandwidth: float
+
+
+Realisation = Implicit | Drop | Naive | Filtered
+
+Memory = tuple[float, ...]
+"""What a realisation keeps of one channel between periods: ``()`` for :class:`Implicit`
+and :class:`Drop`, ``(e_v, e_v')`` for :class:`Naive`, the two filter states for
+:class:`Filtered`."""
 
 
 class SlidingModeConfig(NamedTuple):
@@ -57,29 +128,17 @@ class SlidingModeConfig(NamedTuple):
     Attributes:
         model: the controller's nominal model (eq. 2).
         lam: ``Lambda`` of eq. 12 (1/s).
-        K: gain of ``K s``, eq. 21 (1/s).
-        K_d: estimator gain of eq. 23.
-        k_s: switching gain of eq. 18 (m/s^2, rad/s^2).
-        boundary_layer: width ``phi`` of the boundary layer (units of ``s``).
-        filter_bandwidth: of the ``FILTERED`` realisation (rad/s).
+        feedback: the feedback law (eq. 21, 18, or 18 with a boundary layer).
+        realisation: the discretisation of the ``e_v''`` term.
         tau_max: torque saturation (N m), used when ``saturate``.
-        feedback: ``K s``, ``k_s sgn(s)`` or ``k_s sat(s / phi)``.
-        realisation: discretisation of the ``e_v''`` term.
-        estimate: use the disturbance estimator (eqs. 20 and 23).
         saturate: clip the torques to ``[-tau_max, tau_max]``.
     """
 
     model: Coefficients
     lam: Pair
-    K: Pair
-    K_d: Pair
-    k_s: Pair
-    boundary_layer: Pair
-    filter_bandwidth: float
+    feedback: Any
+    realisation: Any
     tau_max: float
-    feedback: Feedback
-    realisation: Realisation
-    estimate: bool
     saturate: bool
 
 
@@ -91,7 +150,7 @@ class SlidingModeState(NamedTuple):
         v_prev: the measured velocity of the last period.
         v_star_dot_prev: ``v*'`` of the last period.
         a_prev: the acceleration the nominal model predicted for the last period's torques.
-        memory_u, memory_w: the ``NAIVE``/``FILTERED`` state of each channel.
+        memory_u, memory_w: the realisation's memory of each channel (:data:`Memory`).
         integral: ``int e_v`` of eq. 12.
         tau_d_hat: the disturbance estimate of eq. 23 (N m).
     """
@@ -100,8 +159,8 @@ class SlidingModeState(NamedTuple):
     v_prev: Pair
     v_star_dot_prev: Pair
     a_prev: Pair
-    memory_u: Memory
-    memory_w: Memory
+    memory_u: Any
+    memory_w: Any
     integral: Pair
     tau_d_hat: Pair
 
@@ -126,13 +185,7 @@ class TorqueOutput(NamedTuple):
     tau_d_hat: Pair
 
 
-def initial_state(tau_d_hat0: Pair) -> SlidingModeState:
-    """The state at t = 0: zero memories and integral, the estimate at ``tau_d_hat0``."""
-    z = (0.0, 0.0)
-    m = (0.0, 0.0, 0.0, 0.0)
-    return SlidingModeState(True, z, z, z, m, m, z, tau_d_hat0)
-
-
+# ----------------------------------------------------------------------- the equations
 def surface(ev_dot: float, ev: float, integral: float, lam: float) -> float:
     """Eq. 12: ``s = e_v' + 2 Lambda e_v + Lambda^2 int(e_v)`` for one channel."""
     return ev_dot + 2.0 * lam * ev + lam * lam * integral
@@ -178,16 +231,103 @@ def estimate_step(model: Coefficients, tau_d_hat: Pair, s: Pair, K_d: Pair, dt: 
     return tau_d_hat[0] - dt * g[0] / K_d[0], tau_d_hat[1] - dt * g[1] / K_d[1]
 
 
-def _feedback(cfg: SlidingModeConfig, j: int, s: float) -> float:
-    """The feedback term of channel ``j``: eq. 21, 18, or 18 with a boundary layer."""
-    if cfg.feedback == Feedback.LINEAR:
-        return pid_term(cfg.K[j], s)
-    if cfg.feedback == Feedback.SIGN:
-        return switching(cfg.k_s[j], s)
-    return boundary_switching(cfg.k_s[j], s, cfg.boundary_layer[j])
+# ----------------------------------------------------------------------- per feedback law
+@singledispatch
+def feedback_term(fb: Any, j: int, s: float) -> float:
+    """The feedback term of channel ``j`` for the surface ``s``."""
+    raise TypeError(f"not a feedback law: {fb!r}")
 
 
+@feedback_term.register
+def _(fb: LinearFeedback, j: int, s: float) -> float:
+    return pid_term(fb.K[j], s)
+
+
+@feedback_term.register
+def _(fb: SignFeedback, j: int, s: float) -> float:
+    return switching(fb.k_s[j], s)
+
+
+@feedback_term.register
+def _(fb: BoundaryFeedback, j: int, s: float) -> float:
+    return boundary_switching(fb.k_s[j], s, fb.boundary_layer[j])
+
+
+@singledispatch
+def solve_implicit(
+    fb: Any, j: int, known: float, s0: float, c: float
+) -> tuple[float, float, float]:
+    """Eqs. 12 and 22 with the coming period's acceleration ``a`` unknown: ``(a, feedback,
+    s)`` for the known part ``known`` of eq. 22, the surface ``s0`` at ``e_v' = v*'`` and
+    ``c = 1 / (2 Lambda dt)`` (0 for :class:`Drop`)."""
+    raise TypeError(f"not a feedback law: {fb!r}")
+
+
+def _solve_switching(
+    fb: Any, j: int, known: float, s0: float, c: float
+) -> tuple[float, float, float]:
+    """A switching term is taken at the surface predicted without it."""
+    s = s0 - known / (1.0 + c)
+    fb_value = feedback_term(fb, j, s)
+    return (known + fb_value) / (1.0 + c), fb_value, s
+
+
+solve_implicit.register(SignFeedback, _solve_switching)
+solve_implicit.register(BoundaryFeedback, _solve_switching)
+
+
+@solve_implicit.register
+def _(fb: LinearFeedback, j: int, known: float, s0: float, c: float) -> tuple[float, float, float]:
+    # K s is linear in a: eq. 22 is solved for it.
+    K = fb.K[j]
+    a = (known + K * s0) / (1.0 + c + K)
+    s = s0 - a
+    return a, pid_term(K, s), s
+
+
+@singledispatch
+def uses_estimator(fb: Any) -> bool:
+    """Whether the law compensates the disturbance estimate (eqs. 20 and 23): the ASMC."""
+    return False
+
+
+@uses_estimator.register
+def _(fb: LinearFeedback) -> bool:
+    return True
+
+
+@singledispatch
+def estimator_gain(fb: Any) -> Pair:
+    """``K_d`` of eq. 23 (unused by the laws without the estimator)."""
+    return (1.0, 1.0)
+
+
+@estimator_gain.register
+def _(fb: LinearFeedback) -> Pair:
+    return fb.K_d
+
+
+# ----------------------------------------------------------------------- per realisation
+@singledispatch
+def initial_memory(realisation: Any) -> Memory:
+    """A channel's memory at t = 0 for ``realisation``: nothing for :class:`Implicit` and
+    :class:`Drop`."""
+    return ()
+
+
+@initial_memory.register
+def _(realisation: Naive) -> Memory:
+    return (0.0, 0.0)
+
+
+@initial_memory.register
+def _(realisation: Filtered) -> Memory:
+    return (0.0, 0.0)
+
+
+@singledispatch
 def channel(
+    realisation: Any,
     cfg: SlidingModeConfig,
     j: int,
     first: bool,
@@ -198,45 +338,145 @@ def channel(
     rho: float,
     comp: float,
     integral: float,
-    memory: Memory,
-) -> tuple[float, float, float, Memory]:
-    """One velocity channel ``j`` of eqs. 12, 15, 18/21 and 19/22 in the configured
-    realisation: ``(a, feedback, s, memory)`` (module docstring)."""
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    """One velocity channel ``j`` of eqs. 12, 15, 18/21 and 19/22 in the realisation
+    ``realisation``: ``(a, feedback, s, memory)`` (module docstring)."""
+    raise TypeError(f"not a realisation of eq. 22: {realisation!r}")
+
+
+@channel.register
+def _(
+    realisation: Implicit,
+    cfg: SlidingModeConfig,
+    j: int,
+    first: bool,
+    dt: float,
+    v_star_dot: float,
+    ev: float,
+    ev_dot_prev: float,
+    rho: float,
+    comp: float,
+    integral: float,
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    return _solved(cfg, j, 1.0 / (2.0 * cfg.lam[j] * dt), v_star_dot, ev, ev_dot_prev, rho,
+                   comp, integral, memory)  # fmt: skip
+
+
+@channel.register
+def _(
+    realisation: Drop,
+    cfg: SlidingModeConfig,
+    j: int,
+    first: bool,
+    dt: float,
+    v_star_dot: float,
+    ev: float,
+    ev_dot_prev: float,
+    rho: float,
+    comp: float,
+    integral: float,
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    return _solved(cfg, j, 0.0, v_star_dot, ev, ev_dot_prev, rho, comp, integral, memory)
+
+
+def _solved(
+    cfg: SlidingModeConfig,
+    j: int,
+    c: float,
+    g: float,
+    ev: float,
+    ev_dot_prev: float,
+    rho: float,
+    comp: float,
+    integral: float,
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    """:class:`Implicit` (``c = 1 / (2 Lambda dt)``) and :class:`Drop` (``c = 0``)."""
     lam = cfg.lam[j]
-    g = v_star_dot
-    ev_prev, ev_dot_last, filt1, filt2 = memory
-    if cfg.realisation == Realisation.IMPLICIT or cfg.realisation == Realisation.DROP:  # noqa: PLR1714
-        c = 1.0 / (2.0 * lam * dt) if cfg.realisation == Realisation.IMPLICIT else 0.0
-        # Eqs. 15 and 22 with the unknown acceleration a moved to the left-hand side.
-        known = equivalent_control(g, c * (g - ev_dot_prev), ev, lam) + comp + rho
-        s0 = surface(g, ev, integral, lam)  # eq. 12 at e_v' = v*' (a moved left)
-        if cfg.feedback == Feedback.LINEAR:
-            K = cfg.K[j]
-            a = (known + K * s0) / (1.0 + c + K)
-            s = s0 - a
-            fb = pid_term(K, s)
-        else:
-            s = s0 - known / (1.0 + c)
-            fb = _feedback(cfg, j, s)
-            a = (known + fb) / (1.0 + c)
-        a_eq = equivalent_control(g, c * (g - a - ev_dot_prev), ev, lam)
-    else:
-        if cfg.realisation == Realisation.NAIVE:
-            ev_dot = 0.0 if first else (ev - ev_prev) / dt
-            ev_ddot = 0.0 if first else (ev_dot - ev_dot_last) / dt
-            ev_prev, ev_dot_last = ev, ev_dot
-        else:  # FILTERED: two cascaded dirty derivatives
-            wf = cfg.filter_bandwidth
-            if first:
-                filt1 = ev
-            ev_dot = wf * (ev - filt1)
-            ev_ddot = wf * (ev_dot - filt2)
-            filt1 = filt1 + dt * ev_dot
-            filt2 = filt2 + dt * ev_ddot
-        s = surface(ev_dot, ev, integral, lam)
-        fb = _feedback(cfg, j, s)
-        a_eq = equivalent_control(g, ev_ddot / (2.0 * lam), ev, lam)
-    return control_acceleration(a_eq, fb, comp), fb, s, (ev_prev, ev_dot_last, filt1, filt2)
+    # Eqs. 15 and 22 with the unknown acceleration a moved to the left-hand side.
+    known = equivalent_control(g, c * (g - ev_dot_prev), ev, lam) + comp + rho
+    s0 = surface(g, ev, integral, lam)  # eq. 12 at e_v' = v*' (a moved left)
+    a, fb, s = solve_implicit(cfg.feedback, j, known, s0, c)
+    a_eq = equivalent_control(g, c * (g - a - ev_dot_prev), ev, lam)
+    return control_acceleration(a_eq, fb, comp), fb, s, memory
+
+
+@channel.register
+def _(
+    realisation: Naive,
+    cfg: SlidingModeConfig,
+    j: int,
+    first: bool,
+    dt: float,
+    v_star_dot: float,
+    ev: float,
+    ev_dot_prev: float,
+    rho: float,
+    comp: float,
+    integral: float,
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    ev_prev, ev_dot_last = memory
+    ev_dot = 0.0 if first else (ev - ev_prev) / dt
+    ev_ddot = 0.0 if first else (ev_dot - ev_dot_last) / dt
+    return _differentiated(cfg, j, v_star_dot, ev, ev_dot, ev_ddot, comp, integral,
+                           (ev, ev_dot))  # fmt: skip
+
+
+@channel.register
+def _(
+    realisation: Filtered,
+    cfg: SlidingModeConfig,
+    j: int,
+    first: bool,
+    dt: float,
+    v_star_dot: float,
+    ev: float,
+    ev_dot_prev: float,
+    rho: float,
+    comp: float,
+    integral: float,
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    filt1, filt2 = memory
+    wf = realisation.bandwidth
+    if first:
+        filt1 = ev
+    ev_dot = wf * (ev - filt1)  # two cascaded dirty derivatives
+    ev_ddot = wf * (ev_dot - filt2)
+    return _differentiated(cfg, j, v_star_dot, ev, ev_dot, ev_ddot, comp, integral,
+                           (filt1 + dt * ev_dot, filt2 + dt * ev_ddot))  # fmt: skip
+
+
+def _differentiated(
+    cfg: SlidingModeConfig,
+    j: int,
+    g: float,
+    ev: float,
+    ev_dot: float,
+    ev_ddot: float,
+    comp: float,
+    integral: float,
+    memory: Any,
+) -> tuple[float, float, float, Any]:
+    """:class:`Naive` and :class:`Filtered`: eqs. 12, 15 and 19/22 with ``e_v'`` and
+    ``e_v''`` from ``e_v``'s own history."""
+    lam = cfg.lam[j]
+    s = surface(ev_dot, ev, integral, lam)
+    fb = feedback_term(cfg.feedback, j, s)
+    a_eq = equivalent_control(g, ev_ddot / (2.0 * lam), ev, lam)
+    return control_acceleration(a_eq, fb, comp), fb, s, memory
+
+
+# ----------------------------------------------------------------------- one period
+def initial_state(cfg: SlidingModeConfig, tau_d_hat0: Pair) -> SlidingModeState:
+    """The state at t = 0: zero memories and integral, the estimate at ``tau_d_hat0``."""
+    z = (0.0, 0.0)
+    m = initial_memory(cfg.realisation)
+    return SlidingModeState(True, z, z, z, m, m, z, tau_d_hat0)
 
 
 def sliding_mode_step(
@@ -249,11 +489,12 @@ def sliding_mode_step(
 ) -> tuple[TorqueOutput, SlidingModeState]:
     """One control period of eqs. 12-23 (module docstring): the output and the next state."""
     coef = cfg.model
+    estimate = uses_estimator(cfg.feedback)
     u, w = v
     ev = (v_star[0] - u, v_star[1] - w)
     g = v_star_dot
     tau_d_hat = state.tau_d_hat
-    comp = compensation(coef, tau_d_hat) if cfg.estimate else (0.0, 0.0)
+    comp = compensation(coef, tau_d_hat) if estimate else (0.0, 0.0)
     if state.first:
         # The robot is taken to have been at rest (or at constant velocity) before t = 0.
         rho = (0.0, 0.0)
@@ -263,24 +504,25 @@ def sliding_mode_step(
         rho = (a_meas[0] - state.a_prev[0], a_meas[1] - state.a_prev[1])
         ev_dot_prev = (state.v_star_dot_prev[0] - a_meas[0], state.v_star_dot_prev[1] - a_meas[1])
     integral = state.integral
+    r = cfg.realisation
     a_u, fb_u, s_u, mem_u = channel(
-        cfg, 0, state.first, dt, g[0], ev[0], ev_dot_prev[0], rho[0], comp[0], integral[0],
+        r, cfg, 0, state.first, dt, g[0], ev[0], ev_dot_prev[0], rho[0], comp[0], integral[0],
         state.memory_u,
     )  # fmt: skip
     a_w, fb_w, s_w, mem_w = channel(
-        cfg, 1, state.first, dt, g[1], ev[1], ev_dot_prev[1], rho[1], comp[1], integral[1],
+        r, cfg, 1, state.first, dt, g[1], ev[1], ev_dot_prev[1], rho[1], comp[1], integral[1],
         state.memory_w,
     )  # fmt: skip
     tau = torque_for(coef, u, w, a_u, a_w)
     tau_fb = e1_inverse(coef, fb_u, fb_w)
-    tau_comp = (-tau_d_hat[0], -tau_d_hat[1]) if cfg.estimate else (0.0, 0.0)
+    tau_comp = (-tau_d_hat[0], -tau_d_hat[1]) if estimate else (0.0, 0.0)
     tau_eq = (tau[0] - tau_fb[0] - tau_comp[0], tau[1] - tau_fb[1] - tau_comp[1])
     if cfg.saturate:
         tau = (clip(tau[0], -cfg.tau_max, cfg.tau_max), clip(tau[1], -cfg.tau_max, cfg.tau_max))
     out = TorqueOutput(tau, tau_eq, tau_fb, tau_comp, (s_u, s_w), tau_d_hat)
     a_next = acceleration(coef, u, w, tau[0], tau[1])
-    if cfg.estimate:
-        tau_d_hat = estimate_step(coef, tau_d_hat, (s_u, s_w), cfg.K_d, dt)
+    if estimate:
+        tau_d_hat = estimate_step(coef, tau_d_hat, (s_u, s_w), estimator_gain(cfg.feedback), dt)
     integral = (integral[0] + dt * ev[0], integral[1] + dt * ev[1])
     return out, SlidingModeState(False, (u, w), (g[0], g[1]), a_next, mem_u, mem_w, integral,
                                  tau_d_hat)  # fmt: skip

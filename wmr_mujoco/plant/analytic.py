@@ -1,8 +1,9 @@
 """The analytic plant: eqs. 1-2 integrated with fixed-step RK4, the inputs held per step.
 
 Its state lives in :attr:`AnalyticPlant.arrays` (``x = (x, y, phi, u, w, wheel angle right,
-wheel angle left)``), which the step loop reads and advances with :func:`analytic_read` and
-:func:`analytic_advance`. It has no wheel slip and no casters: it is the model the
+wheel angle left)``, :class:`~.arrays.AnalyticArrays`), which the step loop reads and advances
+with :func:`analytic_read` and :func:`analytic_advance` (the step loop's calls of :mod:`.drive`,
+registered here). It has no wheel slip and no casters: it is the model the
 controller assumes, with the plant's own parameters.
 
 What it has of the effects beyond the paper is their honest equivalent in eq. 2: a payload
@@ -13,6 +14,10 @@ the plant); the ground is flat and grips (no slope, relief, obstacles or slip).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from functools import singledispatch
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,35 +32,90 @@ from wmr_mujoco.model.payload import Payload, combined
 from wmr_mujoco.names import DynamicModel, PlantName
 from wmr_mujoco.params import RobotParams
 from wmr_mujoco.plant.arrays import (
-    PayloadArrays,
-    PlantArrays,
-    PlantKind,
+    AnalyticArrays,
+    AnalyticPayload,
+    NoPayload,
+    PlantMemory,
     Reading,
-    empty_arrays,
-    no_payload,
 )
+from wmr_mujoco.plant.drive import actuate, advance, events, problem, read
 
 Array = NDArray[np.float64]
 
 
-def analytic_read(x: Array, coef: Coefficients, payload: PayloadArrays) -> Reading:
-    """The reading of the analytic state ``x``: no slip, wheel speeds ``(u +- b w) / r``, the
+@singledispatch
+def truth(payload: Any, attached: bool) -> tuple[float, float, float]:
+    """The robot's true ``(m, I, d)`` (kg, kg m^2, m) with the payload as it is now."""
+    raise TypeError(f"not a payload: {type(payload).__name__}")
+
+
+@truth.register
+def _(payload: NoPayload, attached: bool) -> tuple[float, float, float]:
+    m, inertia, _, d = payload.robot
+    return m, inertia, d
+
+
+@truth.register
+def _(payload: AnalyticPayload, attached: bool) -> tuple[float, float, float]:
+    return payload.carried if attached else payload.released
+
+
+@read.register
+def analytic_read(p: AnalyticArrays, memory: PlantMemory) -> tuple[Reading, PlantMemory]:
+    """The reading of the analytic state: no slip, wheel speeds ``(u +- b w) / r``, the
     mass properties of the model in use (with the payload until it is released)."""
+    x = p.x
     u, w = x[3], x[4]
-    b, r = coef.b, coef.r
-    row = 0 if payload.attached[0] > 0.0 else 1
-    truth = payload.truth
-    return Reading(
+    b, r = p.coef.b, p.coef.r
+    m, inertia, d = truth(p.payload, memory.attached)
+    reading = Reading(
         x[0], x[1], x[2], u, w, 0.0, x[5], x[6], (u + b * w) / r, (u - b * w) / r,
-        0.0, 0.0, 0.0, 0.0, 0.0, truth[row, 0], truth[row, 1], truth[row, 2],
-        0.0, 0.0, 0.0, 0.0, r, 0.0, 0.0,
+        0.0, 0.0, 0.0, 0.0, 0.0, m, inertia, d, 0.0, 0.0, 0.0, 0.0, r, 0.0, 0.0,
     )  # fmt: skip
+    return reading, memory
 
 
-def analytic_release(payload: PayloadArrays, t: float) -> None:
+@singledispatch
+def release_time(payload: Any) -> float:
+    """When the payload is released (s); never without one."""
+    return np.inf
+
+
+@release_time.register
+def _(payload: AnalyticPayload) -> float:
+    return payload.release_time
+
+
+@events.register
+def analytic_release(p: AnalyticArrays, memory: PlantMemory, t: float) -> PlantMemory:
     """At ``t`` (s) past the payload's release time, drop it from the model (once)."""
-    if payload.present and t >= payload.release_time and payload.attached[0] > 0.0:
-        payload.attached[0] = 0.0
+    if memory.attached and t >= release_time(p.payload):
+        return PlantMemory(memory.heading, False)
+    return memory
+
+
+@actuate.register
+def analytic_actuate(
+    p: AnalyticArrays, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float
+) -> None:
+    """The total wheel torques ``tau + tau_d`` (N m), held over the next step."""
+    p.inputs[0] = tau_r + tau_d_r
+    p.inputs[1] = tau_l + tau_d_l
+
+
+@advance.register
+def analytic_plant_step(
+    p: AnalyticArrays, mj_step: Callable[[int, int], None], memory: PlantMemory, dt: float
+) -> None:
+    """One RK4 step of ``dt`` (s) of the model in use (``mj_step`` is not used)."""
+    coef = p.coef if memory.attached else p.coef_released
+    analytic_advance(p.x, coef, p.d, dt, p.inputs[0], p.inputs[1])
+
+
+@problem.register
+def analytic_problem(p: AnalyticArrays) -> bool:
+    """Never: the analytic plant raises no warning."""
+    return False
 
 
 def analytic_advance(
@@ -107,19 +167,19 @@ class AnalyticPlant:
         self.payload = payload
         self.coef = payload_coefficients(params, payload, model)
         self._timestep = float(timestep)
-        robot = (params.m, params.I, params.m_c, params.d)
-        arrays = no_payload(robot)
+        payload_arrays: NoPayload | AnalyticPayload = NoPayload(
+            (params.m, params.I, params.m_c, params.d)
+        )
         if payload is not None:
             mp = combined(params, payload)
-            arrays = arrays._replace(
-                present=True, release_time=payload.release_time, mass=payload.mass,
-                attached=np.ones(1),
-                truth=np.array([[mp.m, mp.I, mp.d], [params.m, params.I, params.d]]),
-            )  # fmt: skip
-        self.arrays: PlantArrays = empty_arrays(
-            PlantKind.ANALYTIC, d=params.d, r=params.r, b=params.b, coef=self.coef,
-            coef_released=params.coefficients(model), payload=arrays,
+            payload_arrays = AnalyticPayload(
+                payload.release_time, (mp.m, mp.I, mp.d), (params.m, params.I, params.d)
+            )
+        self.arrays = AnalyticArrays(
+            np.zeros(7), np.zeros(2), self.coef, params.coefficients(model), params.d,
+            payload_arrays,
         )  # fmt: skip
+        self.memory = PlantMemory(0.0, payload is not None)
 
     @property
     def timestep(self) -> float:
@@ -129,7 +189,8 @@ class AnalyticPlant:
     def reset(self, pose: tuple[float, float, float], v: tuple[float, float]) -> None:
         """Pc at ``pose``, P0 moving with ``v``, wheel angles zero, the payload on board."""
         self.arrays.x[:] = (*pose, *v, 0.0, 0.0)
-        self.arrays.payload.attached[0] = 1.0 if self.payload is not None else 0.0
+        self.arrays.inputs[:] = 0.0
+        self.memory = PlantMemory(float(pose[2]), self.payload is not None)
 
     def warning_text(self) -> str:
         return "no warning"  # the analytic plant raises none

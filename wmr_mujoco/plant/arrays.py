@@ -1,8 +1,9 @@
-"""The arrays the step loop reads and drives, for either plant (:class:`PlantArrays`)."""
+"""What the step loop reads and drives of each plant: :class:`MujocoArrays`,
+:class:`AnalyticArrays`, the :class:`Reading` they give and the :class:`PlantMemory` the loop
+carries."""
 
 from __future__ import annotations
 
-from enum import IntEnum
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -68,23 +69,42 @@ V_EPS = 0.01
 would be 0/0; below this speed the slip velocity is the meaningful number."""
 
 
-class PayloadArrays(NamedTuple):
-    """What the step loop needs of a payload (:mod:`wmr_mujoco.model.payload`).
+class PlantMemory(NamedTuple):
+    """What the step loop carries of a plant from one control period to the next.
 
     Attributes:
-        present: whether there is a payload body (MuJoCo) or payload (analytic).
+        heading: the last unwrapped heading read (rad): the next reading continues it.
+        attached: whether the payload is still welded to (fixed mode) or carried by
+            (analytic) the robot; it turns false at the release.
+    """
+
+    heading: float
+    attached: bool
+
+
+class NoPayload(NamedTuple):
+    """A robot without payload.
+
+    Attributes:
+        robot: ``(m, I, m_c, d)`` of the robot (kg, kg m^2, kg, m).
+    """
+
+    robot: tuple[float, float, float, float]
+
+
+class MujocoPayload(NamedTuple):
+    """A payload body of the MuJoCo robot (:mod:`wmr_mujoco.model.payload`).
+
+    Attributes:
         slide: whether it slides on the deck (else it is welded until released).
         release_time: when the weld is switched off (s); ``inf``: never.
-        qpos: address of its free joint in ``qpos`` (MuJoCo).
+        qpos: address of its free joint in ``qpos``.
         mass, yaw_inertia: its mass (kg) and yaw inertia about its centre (kg m^2).
         half_height: half its height (m).
         deck: ``(rear x, front x, half-width, top z)`` of the deck in the chassis frame (m).
         robot: ``(m, I, m_c, d)`` of the robot without payload (kg, kg m^2, kg, m).
-        attached: ``(1,)`` 1.0 while the payload is welded (fixed mode), updated by the loop.
-        truth: ``(2, 3)`` analytic: ``(m, I, d)`` with the payload, and after its release.
     """
 
-    present: bool
     slide: bool
     release_time: float
     qpos: int
@@ -93,50 +113,54 @@ class PayloadArrays(NamedTuple):
     half_height: float
     deck: tuple[float, float, float, float]
     robot: tuple[float, float, float, float]
-    attached: Array
-    truth: Array
 
 
-def no_payload(robot: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 0.0)) -> PayloadArrays:
-    """The :class:`PayloadArrays` of a robot without payload (``robot``: its ``m, I, m_c, d``)."""
-    m, inertia, _, d = robot
-    truth = np.array([[m, inertia, d], [m, inertia, d]], dtype=np.float64)
-    return PayloadArrays(
-        False, False, np.inf, 0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), robot, np.zeros(1), truth
-    )
-
-
-class PlantKind(IntEnum):
-    """Which plant a :class:`PlantArrays` describes."""
-
-    MUJOCO = 0
-    ANALYTIC = 1
-
-
-class PlantArrays(NamedTuple):
-    """Everything the step loop needs of a plant, as arrays and numbers (SI units).
-
-    MuJoCo fills the first group with views of its model and data; the analytic plant fills
-    the second; each leaves the other group as small stand-ins of the same types.
+class AnalyticPayload(NamedTuple):
+    """A payload the analytic robot carries rigidly until its release.
 
     Attributes:
-        kind: which plant.
+        release_time: when it is released (s); ``inf``: never.
+        carried, released: the robot's true ``(m, I, d)`` with the payload and after its
+            release (kg, kg m^2, m).
+    """
+
+    release_time: float
+    carried: tuple[float, float, float]
+    released: tuple[float, float, float]
+
+
+class MujocoAddresses(NamedTuple):
+    """Where the robot's joints and motors are in ``MjData``'s arrays."""
+
+    qpos_root: int
+    """The free joint's first ``qpos`` entry (position of P0, then the quaternion)."""
+    qvel_root: int
+    """The free joint's first ``qvel`` entry (linear velocity, then angular velocity)."""
+    qpos_wheel_right: int
+    qpos_wheel_left: int
+    dof_wheel_right: int
+    """The wheel hinges' ``qvel`` and ``qfrc_applied`` entries."""
+    dof_wheel_left: int
+    ctrl_right: int
+    """The wheel motors' ``ctrl`` entries."""
+    ctrl_left: int
+
+
+class MujocoArrays(NamedTuple):
+    """What the step loop needs of the MuJoCo robot: views of ``MjData``'s arrays and the
+    robot's geometry (SI units).
+
+    Attributes:
         model_ptr, data_ptr: addresses of ``mjModel`` and ``mjData`` (MuJoCo's C ``mj_step``).
         qpos, qvel, ctrl, qfrc_applied: views of ``MjData``'s arrays.
         warning: view of ``MjData.warning.number`` (counts of each MuJoCo warning).
         eq_active: view of ``MjData.eq_active`` (the payload's weld is entry 0).
-        idx: positions in those arrays (:data:`~.mujoco.INDEX`).
+        at: where the joints and motors are in those arrays.
         d: the plant's CoM offset (m): Pc is ``d`` ahead of P0.
         r, b: wheel radius and half the axle length of the plant (m).
-        heading: ``(1,)`` the last unwrapped heading read (rad), updated by :func:`read`.
-        x: ``(7,)`` analytic state: pose of Pc, ``(u, w)`` of P0, wheel angles.
-        inputs: ``(2,)`` analytic: total wheel torques held over the step (N m).
-        coef: analytic: the plant's dynamic model (eq. 2), with the payload if any.
-        coef_released: analytic: the model once the payload is released.
-        payload: the payload (:class:`PayloadArrays`).
+        payload: :class:`NoPayload` or :class:`MujocoPayload`.
     """
 
-    kind: PlantKind
     model_ptr: int
     data_ptr: int
     qpos: Array
@@ -145,45 +169,28 @@ class PlantArrays(NamedTuple):
     qfrc_applied: Array
     warning: NDArray[np.int32]
     eq_active: NDArray[np.bool_]
-    idx: NDArray[np.int64]
+    at: MujocoAddresses
     d: float
     r: float
     b: float
-    heading: Array
+    payload: Any
+
+
+class AnalyticArrays(NamedTuple):
+    """What the step loop needs of the analytic plant (SI units).
+
+    Attributes:
+        x: ``(7,)`` its state: pose of Pc, ``(u, w)`` of P0, wheel angles.
+        inputs: ``(2,)`` the total wheel torques held over the step (N m).
+        coef: its dynamic model (eq. 2), with the payload if any.
+        coef_released: the model once the payload is released.
+        d: its CoM offset (m).
+        payload: :class:`NoPayload` or :class:`AnalyticPayload`.
+    """
+
     x: Array
     inputs: Array
     coef: Coefficients
     coef_released: Coefficients
-    payload: PayloadArrays
-
-
-def stand_in_int32() -> NDArray[np.int32]:
-    """A one-element ``int32`` array with the strides of ``MjData.warning.number``'s view."""
-    return np.zeros((1, 2), np.int32)[:, 0]
-
-
-def empty_arrays(kind: PlantKind, **fields: Any) -> PlantArrays:
-    """A :class:`PlantArrays` of ``kind`` with stand-ins for every field not given."""
-    defaults: dict[str, Any] = {
-        "kind": kind,
-        "model_ptr": 0,
-        "data_ptr": 0,
-        "qpos": np.zeros(7),
-        "qvel": np.zeros(6),
-        "ctrl": np.zeros(2),
-        "qfrc_applied": np.zeros(2),
-        "warning": stand_in_int32(),
-        "eq_active": np.zeros(1, np.bool_),
-        "idx": np.zeros(8, np.int64),
-        "d": 0.0,
-        "r": 1.0,
-        "b": 1.0,
-        "heading": np.zeros(1),
-        "x": np.zeros(7),
-        "inputs": np.zeros(2),
-        "coef": Coefficients(1.0, 1.0, 0.0, 1.0, 1.0),
-        "payload": no_payload(),
-    }
-    defaults.update(fields)
-    defaults.setdefault("coef_released", defaults["coef"])
-    return PlantArrays(**defaults)
+    d: float
+    payload: Any

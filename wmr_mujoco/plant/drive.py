@@ -1,67 +1,61 @@
-"""What the step loop reads and drives, for either plant: :class:`PlantArrays` and five calls.
+"""What the step loop reads and drives, for either plant: five calls on the plant's arrays.
 
 The step loop (:func:`wmr_mujoco.sim.loop.run_steps`) never sees ``MjData`` or the analytic
-plant's object: each plant hands it the same :class:`PlantArrays` (views of ``MjData``'s
-arrays, or the analytic state) and the loop calls :func:`events`, :func:`read`,
-:func:`actuate`, :func:`advance` and :func:`problem` on them. These are plain functions of
-arrays and floats, so the loop runs them as Python or compiled alike; the MuJoCo branches are in
-:mod:`.mujoco`, the analytic ones in :mod:`.analytic`.
+plant's object: each plant hands it its arrays (:class:`~.arrays.MujocoArrays`, views of
+``MjData``'s arrays; :class:`~.arrays.AnalyticArrays`, the analytic state) and the loop
+calls :func:`events`, :func:`read`, :func:`actuate`, :func:`advance` and :func:`problem` on
+them. Each is a ``functools.singledispatch`` function of the plant's arrays, whose
+implementations are in :mod:`.mujoco` and :mod:`.analytic`: the loop runs them as Python or
+compiled alike, and numba specialises the compiled loop for the plant it drives.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
+from functools import singledispatch
+from typing import Any, Protocol
 
 from wmr_mujoco.names import PlantName
-from wmr_mujoco.plant.analytic import analytic_advance, analytic_read, analytic_release
-from wmr_mujoco.plant.arrays import PlantArrays, PlantKind, Reading
-from wmr_mujoco.plant.mujoco import mujoco_actuate, mujoco_problem, mujoco_read, mujoco_release
+from wmr_mujoco.plant.arrays import PlantMemory, Reading
 
 
-def events(p: PlantArrays, t: float) -> None:
+@singledispatch
+def events(p: Any, memory: PlantMemory, t: float) -> PlantMemory:
     """What the scenario changes in the plant at time ``t`` (s): the payload's release."""
-    if p.kind == PlantKind.ANALYTIC:
-        analytic_release(p.payload, t)
-    else:
-        mujoco_release(p.eq_active, p.payload, t)
+    raise TypeError(f"not a plant's arrays: {type(p).__name__}")
 
 
-def read(p: PlantArrays) -> Reading:
-    """The plant's true state now."""
-    if p.kind == PlantKind.ANALYTIC:
-        return analytic_read(p.x, p.coef, p.payload)
-    return mujoco_read(p.qpos, p.qvel, p.idx, p.d, p.heading, p.r, p.b, p.payload, p.eq_active)
+@singledispatch
+def read(p: Any, memory: PlantMemory) -> tuple[Reading, PlantMemory]:
+    """The plant's true state now, the heading continued from ``memory``."""
+    raise TypeError(f"not a plant's arrays: {type(p).__name__}")
 
 
-def actuate(p: PlantArrays, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
+@singledispatch
+def actuate(p: Any, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float) -> None:
     """Hold the motor torques ``tau`` and the disturbance ``tau_d`` (N m) over the next step."""
-    if p.kind == PlantKind.ANALYTIC:
-        p.inputs[0] = tau_r + tau_d_r
-        p.inputs[1] = tau_l + tau_d_l
-    else:
-        mujoco_actuate(p.ctrl, p.qfrc_applied, p.idx, tau_r, tau_l, tau_d_r, tau_d_l)
+    raise TypeError(f"not a plant's arrays: {type(p).__name__}")
 
 
-def advance(mj_step: Callable[[int, int], None], p: PlantArrays, dt: float) -> None:
+@singledispatch
+def advance(p: Any, mj_step: Callable[[int, int], None], memory: PlantMemory, dt: float) -> None:
     """One physics step of ``dt`` (s): MuJoCo's ``mj_step``, or the analytic RK4 step."""
-    if p.kind == PlantKind.ANALYTIC:
-        coef = p.coef if p.payload.attached[0] > 0.0 else p.coef_released
-        analytic_advance(p.x, coef, p.d, dt, p.inputs[0], p.inputs[1])
-    else:
-        mj_step(p.model_ptr, p.data_ptr)
+    raise TypeError(f"not a plant's arrays: {type(p).__name__}")
 
 
-def problem(p: PlantArrays) -> bool:
+@singledispatch
+def problem(p: Any) -> bool:
     """Whether the plant raised a warning since its reset (MuJoCo's; the analytic never does)."""
-    return p.kind == PlantKind.MUJOCO and mujoco_problem(p.warning)
+    raise TypeError(f"not a plant's arrays: {type(p).__name__}")
 
 
 class Plant(Protocol):
     """A plant the step loop can drive: its arrays, its reset, and the words for a warning."""
 
     name: PlantName
-    arrays: PlantArrays
+    arrays: Any
+    memory: PlantMemory
+    """The plant's :class:`~.arrays.PlantMemory` after its reset or the last period run."""
 
     @property
     def timestep(self) -> float:

@@ -22,20 +22,17 @@ With exact feedforward and no limit reached the motor delivers ``tau*``; the lim
 wrong speed estimate are what it adds. Nothing here is the paper's: these are the motor
 equations of any DC drive, in SI units.
 
-:func:`motor_step` is a plain function of a :class:`Motor` and floats, so the step loop
-runs it compiled; with ``enabled`` false it returns the command unchanged (bit for bit).
+:func:`motor_step` is a plain function of the motors (:class:`DCMotor`, or
+:class:`NoMotor` for ideal torque sources, which returns the command unchanged, bit for bit),
+their currents and floats, so the step loop runs it compiled.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
-
-import numpy as np
-from numpy.typing import NDArray
-
-Array = NDArray[np.float64]
+from functools import singledispatch
+from typing import Any, NamedTuple
 
 
 @dataclass(frozen=True)
@@ -66,10 +63,13 @@ class MotorParams:
         return self.gear_ratio * self.torque_constant * self.current_limit
 
 
-class Motor(NamedTuple):
-    """The motors for the step loop: parameters, and the currents ``(2,)`` (A) they carry."""
+class NoMotor(NamedTuple):
+    """Ideal torque sources (the paper's wheels): the wheels receive the command."""
 
-    enabled: bool
+
+class DCMotor(NamedTuple):
+    """The DC motors and their driver for the step loop (:class:`MotorParams`, SI units)."""
+
     resistance: float
     inductance: float
     k_t: float
@@ -77,7 +77,10 @@ class Motor(NamedTuple):
     gear: float
     v_max: float
     i_max: float
-    current: Array
+
+
+Currents = tuple[float, float]
+"""The motor currents ``(right, left)`` (A): the motors' memory between control periods."""
 
 
 class Actuation(NamedTuple):
@@ -97,13 +100,12 @@ class Actuation(NamedTuple):
     amp_l: float
 
 
-def make_motor(params: MotorParams | None) -> Motor:
-    """The motors of ``params``, currents zero; ``None``: no motors (ideal torque sources)."""
+def make_motor(params: MotorParams | None) -> NoMotor | DCMotor:
+    """The motors of ``params``; ``None``: no motors (ideal torque sources)."""
     if params is None:
-        return Motor(False, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, np.zeros(2))
+        return NoMotor()
     p = params
-    return Motor(
-        True,
+    return DCMotor(
         p.resistance,
         p.inductance,
         p.torque_constant,
@@ -111,7 +113,6 @@ def make_motor(params: MotorParams | None) -> Motor:
         p.gear_ratio,
         p.voltage_limit,
         p.current_limit,
-        np.zeros(2),
     )
 
 
@@ -120,14 +121,16 @@ def clip(x: float, limit: float) -> float:
     return max(-limit, min(limit, x))
 
 
-def driver_voltage(m: Motor, tau_cmd: float, omega_hat: float) -> float:
+def driver_voltage(m: DCMotor, tau_cmd: float, omega_hat: float) -> float:
     """The driver's voltage (V) for the wheel torque ``tau_cmd`` (N m) at the measured wheel
     speed ``omega_hat`` (rad/s): current demand clipped, back-EMF fed forward, supply clipped."""
     i_cmd = clip(tau_cmd / (m.gear * m.k_t), m.i_max)
     return clip(m.resistance * i_cmd + m.k_e * m.gear * omega_hat, m.v_max)
 
 
-def motor_current(m: Motor, i: float, volt: float, omega: float, dt: float) -> tuple[float, float]:
+def motor_current(
+    m: DCMotor, i: float, volt: float, omega: float, dt: float
+) -> tuple[float, float]:
     """``(current after dt, mean current over dt)`` (A) at the voltage ``volt`` (V) and true
     wheel speed ``omega`` (rad/s), from ``i`` (A): ``L di/dt = V - R i - k_e N omega`` solved
     exactly over ``dt`` (s) (at once for ``L = 0``), then the driver's current limit."""
@@ -151,8 +154,10 @@ def steady_torque(params: MotorParams, volt: float, omega: float) -> float:
     return p.gear_ratio * p.torque_constant * clip(i, p.current_limit)
 
 
+@singledispatch
 def motor_step(
-    m: Motor,
+    m: Any,
+    current: Currents,
     tau_r: float,
     tau_l: float,
     omega_hat_r: float,
@@ -160,26 +165,56 @@ def motor_step(
     omega_r: float,
     omega_l: float,
     dt: float,
-) -> Actuation:
+) -> tuple[Actuation, Currents]:
     """One control period of ``dt`` (s): the commanded torques ``tau`` (N m) through the
     driver (measured speeds ``omega_hat``) and the motors (true speeds ``omega``, rad/s)
-    to the wheel torques delivered; the currents advance in ``m.current``."""
-    if not m.enabled:
-        return Actuation(tau_r, tau_l, 0.0, 0.0, 0.0, 0.0)
+    to the wheel torques delivered, and the currents after the period."""
+    raise TypeError(f"not motors: {type(m).__name__}")
+
+
+@motor_step.register
+def ideal_motor_step(
+    m: NoMotor,
+    current: Currents,
+    tau_r: float,
+    tau_l: float,
+    omega_hat_r: float,
+    omega_hat_l: float,
+    omega_r: float,
+    omega_l: float,
+    dt: float,
+) -> tuple[Actuation, Currents]:
+    """:func:`motor_step` without motors: the command itself, unchanged."""
+    return Actuation(tau_r, tau_l, 0.0, 0.0, 0.0, 0.0), current
+
+
+@motor_step.register
+def dc_motor_step(
+    m: DCMotor,
+    current: Currents,
+    tau_r: float,
+    tau_l: float,
+    omega_hat_r: float,
+    omega_hat_l: float,
+    omega_r: float,
+    omega_l: float,
+    dt: float,
+) -> tuple[Actuation, Currents]:
+    """:func:`motor_step` of the DC motors."""
     v_r = driver_voltage(m, tau_r, omega_hat_r)
     v_l = driver_voltage(m, tau_l, omega_hat_l)
-    end_r, i_r = motor_current(m, m.current[0], v_r, omega_r, dt)
-    end_l, i_l = motor_current(m, m.current[1], v_l, omega_l, dt)
-    m.current[0] = end_r
-    m.current[1] = end_l
+    end_r, i_r = motor_current(m, current[0], v_r, omega_r, dt)
+    end_l, i_l = motor_current(m, current[1], v_l, omega_l, dt)
     k = m.gear * m.k_t
-    return Actuation(k * i_r, k * i_l, v_r, v_l, i_r, i_l)
+    return Actuation(k * i_r, k * i_l, v_r, v_l, i_r, i_l), (end_r, end_l)
 
 
 __all__ = [
     "Actuation",
-    "Motor",
+    "Currents",
+    "DCMotor",
     "MotorParams",
+    "NoMotor",
     "clip",
     "driver_voltage",
     "make_motor",

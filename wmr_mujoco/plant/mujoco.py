@@ -11,9 +11,10 @@ MuJoCo's free joint: ``qpos = (position of the body origin P0 in the world, unit
 quaternion w x y z)``; ``qvel = (linear velocity of P0 in the world frame, angular
 velocity in the body frame)`` (checked in ``tests/unit/test_robot.py``).
 
-The functions :func:`mujoco_read`, :func:`mujoco_actuate`, :func:`mujoco_release` and
-:func:`mujoco_problem` work on the arrays of :attr:`MujocoPlant.arrays` (views of
-``MjData``), for the step loop.
+The step loop's calls (:mod:`.drive`) on :class:`~.arrays.MujocoArrays` (views of
+``MjData``'s arrays, :attr:`MujocoPlant.arrays`) are registered here: :func:`mujoco_read`,
+:func:`mujoco_actuate`, :func:`mujoco_release`, :func:`mujoco_advance` and
+:func:`mujoco_problem`.
 
 Besides the paper's state, a reading holds what the analytic model assumes away: the
 slip of each wheel (``docs/physics.md#slip``) and the robot's true mass properties with a
@@ -23,6 +24,9 @@ payload that may be released or slide (:mod:`wmr_mujoco.model.payload`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import singledispatch
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -34,13 +38,14 @@ from wmr_mujoco.model.payload import RIDING_TOLERANCE, Payload
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.plant.arrays import (
     V_EPS,
-    PayloadArrays,
-    PlantArrays,
-    PlantKind,
+    MujocoAddresses,
+    MujocoArrays,
+    MujocoPayload,
+    NoPayload,
+    PlantMemory,
     Reading,
-    empty_arrays,
-    no_payload,
 )
+from wmr_mujoco.plant.drive import actuate, advance, events, problem, read
 
 Array = NDArray[np.float64]
 
@@ -51,34 +56,14 @@ _WARNING_NAMES = [
     if name != "mjNWARNING"
 ]
 
-INDEX = (
-    "qpos_root",
-    "qvel_root",
-    "qpos_wheel_right",
-    "qpos_wheel_left",
-    "dof_wheel_right",
-    "dof_wheel_left",
-    "ctrl_right",
-    "ctrl_left",
-)
-"""Entries of :attr:`PlantArrays.idx` for MuJoCo, in order."""
 
-
-def mujoco_read(
-    qpos: Array,
-    qvel: Array,
-    idx: NDArray[np.int64],
-    d: float,
-    heading: Array,
-    r: float,
-    b: float,
-    payload: PayloadArrays,
-    eq_active: NDArray[np.bool_],
-) -> Reading:
-    """The state from the free joint and the wheel hinges, the yaw unwrapped against
-    ``heading[0]`` (updated in place); the wheels' slip (``r``, ``b``: wheel radius and half
-    axle, m) and the mass properties with the payload as it is now."""
-    i, j = idx[0], idx[1]
+@read.register
+def mujoco_read(p: MujocoArrays, memory: PlantMemory) -> tuple[Reading, PlantMemory]:
+    """The state from the free joint and the wheel hinges, the yaw unwrapped against the
+    last heading read (``memory``); the wheels' slip and the mass properties with the
+    payload as it is now."""
+    qpos, qvel, at, d, r, b = p.qpos, p.qvel, p.at, p.d, p.r, p.b
+    i, j = at.qpos_root, at.qvel_root
     px, py, pz, qw, qx, qy, qz = (
         qpos[i],
         qpos[i + 1],
@@ -100,8 +85,7 @@ def mujoco_read(
     yaw = math.atan2(hy, hx)
     # Unwrap against the last reading, so that callers stepping MuJoCo themselves
     # (e.g. MuJoCo's control callback) see a continuous heading too.
-    phi = heading[0] + wrap_angle(yaw - heading[0])
-    heading[0] = phi
+    phi = memory.heading + wrap_angle(yaw - memory.heading)
     c, s = math.cos(yaw), math.sin(yaw)
     # World angular velocity z = third row of R times the body-frame angular velocity.
     w = (
@@ -109,7 +93,7 @@ def mujoco_read(
         + 2.0 * (qy * qz + qw * qx) * wy
         + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
     )
-    ws_r, ws_l = qvel[idx[4]], qvel[idx[5]]
+    ws_r, ws_l = qvel[at.dof_wheel_right], qvel[at.dof_wheel_left]
     # Slip (docs/physics.md#slip): the wheel centres (0, -+b, 0) move with the chassis
     # velocity along its x axis plus -+ b times its body yaw rate; a wheel turns at its hinge
     # speed plus the chassis pitch rate; the contact points (-r along the body z axis) move
@@ -122,21 +106,24 @@ def mujoco_read(
     ratio_r = sv_r / max(abs(roll_r), abs(v_r), V_EPS)
     ratio_l = sv_l / max(abs(roll_l), abs(v_l), V_EPS)
     lateral = vby + r * wx
-    m_true, I_true, d_true, ppx, ppy, ppz, pyaw = _payload_state(
-        qpos, px, py, pz, hx, hy, hz, lx, ly, lz, qw, qx, qy, payload, eq_active
+    m_true, I_true, d_true, ppx, ppy, ppz, pyaw = payload_state(
+        p.payload, qpos, px, py, pz, hx, hy, hz, lx, ly, lz, p.eq_active
     )
     # Z-Y-X angles of the chassis: pitch from the heading axis's height, roll from the axle's.
     pitch = -math.asin(max(-1.0, min(1.0, hz)))
     roll = math.atan2(lz, 1.0 - 2.0 * (qx * qx + qy * qy))
     # hx, hy is not exactly unit when the chassis pitches; Pc sits d along the body x axis.
-    return Reading(
+    reading = Reading(
         px + d * hx, py + d * hy, phi, vx * c + vy * s, w, -vx * s + vy * c,
-        qpos[idx[2]], qpos[idx[3]], ws_r, ws_l, ratio_r, ratio_l, sv_r, sv_l, lateral,
-        m_true, I_true, d_true, ppx, ppy, ppz, pyaw, pz, roll, pitch,
+        qpos[at.qpos_wheel_right], qpos[at.qpos_wheel_left], ws_r, ws_l, ratio_r, ratio_l,
+        sv_r, sv_l, lateral, m_true, I_true, d_true, ppx, ppy, ppz, pyaw, pz, roll, pitch,
     )  # fmt: skip
+    return reading, PlantMemory(phi, memory.attached)
 
 
-def _payload_state(
+@singledispatch
+def payload_state(
+    payload: Any,
     qpos: Array,
     px: float,
     py: float,
@@ -147,22 +134,53 @@ def _payload_state(
     lx: float,
     ly: float,
     lz: float,
-    qw: float,
-    qx: float,
-    qy: float,
-    payload: PayloadArrays,
     eq_active: NDArray[np.bool_],
 ) -> tuple[float, float, float, float, float, float, float]:
     """``(m, I, d, x, y, z, yaw)``: the robot's mass properties with the payload where it
     is (if it is on the robot) and the payload's pose (zeros without one).
 
-    The payload is on the robot while welded (fixed mode), or while it rests on the deck
-    (slide mode: its bottom within :data:`RIDING_TOLERANCE` of the deck top, its centre
-    over the deck).
+    ``(px, py, pz)`` is P0, ``h`` and ``l`` the chassis' heading and axle axes. The payload
+    is on the robot while welded (fixed mode), or while it rests on the deck (slide mode:
+    its bottom within :data:`RIDING_TOLERANCE` of the deck top, its centre over the deck).
     """
+    raise TypeError(f"not a payload: {type(payload).__name__}")
+
+
+@payload_state.register
+def _(
+    payload: NoPayload,
+    qpos: Array,
+    px: float,
+    py: float,
+    pz: float,
+    hx: float,
+    hy: float,
+    hz: float,
+    lx: float,
+    ly: float,
+    lz: float,
+    eq_active: NDArray[np.bool_],
+) -> tuple[float, float, float, float, float, float, float]:
+    m_r, inertia_r, _, d_r = payload.robot
+    return m_r, inertia_r, d_r, 0.0, 0.0, 0.0, 0.0
+
+
+@payload_state.register
+def _(
+    payload: MujocoPayload,
+    qpos: Array,
+    px: float,
+    py: float,
+    pz: float,
+    hx: float,
+    hy: float,
+    hz: float,
+    lx: float,
+    ly: float,
+    lz: float,
+    eq_active: NDArray[np.bool_],
+) -> tuple[float, float, float, float, float, float, float]:
     m_r, inertia_r, m_c, d_r = payload.robot
-    if not payload.present:
-        return m_r, inertia_r, d_r, 0.0, 0.0, 0.0, 0.0
     k = payload.qpos
     ox, oy, oz = qpos[k], qpos[k + 1], qpos[k + 2]
     ow, oqx, oqy, oqz = qpos[k + 3], qpos[k + 4], qpos[k + 5], qpos[k + 6]
@@ -188,32 +206,50 @@ def _payload_state(
     return m_r + mp, inertia, (m_c * d_r + mp * xb) / (m_c + mp), ox, oy, oz, pyaw
 
 
+@actuate.register
 def mujoco_actuate(
-    ctrl: Array,
-    qfrc: Array,
-    idx: NDArray[np.int64],
-    tau_r: float,
-    tau_l: float,
-    tau_d_r: float,
-    tau_d_l: float,
+    p: MujocoArrays, tau_r: float, tau_l: float, tau_d_r: float, tau_d_l: float
 ) -> None:
     """Motor torques into ``ctrl``, disturbance torques into ``qfrc_applied`` (N m)."""
-    ctrl[idx[6]] = tau_r
-    ctrl[idx[7]] = tau_l
-    qfrc[idx[4]] = tau_d_r
-    qfrc[idx[5]] = tau_d_l
+    at = p.at
+    p.ctrl[at.ctrl_right] = tau_r
+    p.ctrl[at.ctrl_left] = tau_l
+    p.qfrc_applied[at.dof_wheel_right] = tau_d_r
+    p.qfrc_applied[at.dof_wheel_left] = tau_d_l
 
 
-def mujoco_release(eq_active: NDArray[np.bool_], payload: PayloadArrays, t: float) -> None:
+@events.register
+def mujoco_release(p: MujocoArrays, memory: PlantMemory, t: float) -> PlantMemory:
     """At ``t`` (s) past the payload's release time, switch its weld off (once)."""
-    if payload.present and t >= payload.release_time and payload.attached[0] > 0.0:
-        eq_active[0] = False
-        payload.attached[0] = 0.0
+    if memory.attached and t >= release_time(p.payload):
+        p.eq_active[0] = False
+        return PlantMemory(memory.heading, False)
+    return memory
 
 
-def mujoco_problem(warning: NDArray[np.int32]) -> bool:
+@singledispatch
+def release_time(payload: Any) -> float:
+    """When the payload is released (s); never without one."""
+    return math.inf
+
+
+@release_time.register
+def _(payload: MujocoPayload) -> float:
+    return payload.release_time
+
+
+@advance.register
+def mujoco_advance(
+    p: MujocoArrays, mj_step: Callable[[int, int], None], memory: PlantMemory, dt: float
+) -> None:
+    """One ``mj_step`` (``dt`` is the model's own timestep)."""
+    mj_step(p.model_ptr, p.data_ptr)
+
+
+@problem.register
+def mujoco_problem(p: MujocoArrays) -> bool:
     """Whether any MuJoCo warning was counted since the reset."""
-    for count in warning:  # noqa: SIM110 (a loop numba compiles; any() of a generator it does not)
+    for count in p.warning:  # noqa: SIM110 (a loop numba compiles; any() of a generator it does not)
         if count != 0:
             return True
     return False
@@ -269,16 +305,13 @@ class MujocoPlant:
             for name in ("front", "rear")
             if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"caster_{name}") >= 0
         ]
-        index = np.array(
-            [self._qpos_root, self._qvel_root, *self._qpos_wheels, *self._qvel_wheels,
-             *self._ctrl],
-            np.int64,
+        at = MujocoAddresses(
+            self._qpos_root, self._qvel_root, *(int(i) for i in self._qpos_wheels),
+            *(int(i) for i in self._qvel_wheels), *(int(i) for i in self._ctrl),
         )  # fmt: skip
-        self._heading = np.zeros(1)
         self.payload = payload
         self._payload = self._payload_arrays(model, payload)
-        self.arrays: PlantArrays = empty_arrays(
-            PlantKind.MUJOCO,
+        self.arrays = MujocoArrays(
             model_ptr=int(model._address),
             data_ptr=int(self.data._address),
             qpos=self.data.qpos,
@@ -286,17 +319,21 @@ class MujocoPlant:
             ctrl=self.data.ctrl,
             qfrc_applied=self.data.qfrc_applied,
             warning=self.data.warning.number,  # a view: reading it costs no MuJoCo call
-            eq_active=self.data.eq_active if model.neq else np.zeros(1, np.bool_),
-            idx=index,
+            eq_active=self.data.eq_active,
+            at=at,
             d=self.d,
             r=self.r,
             b=self.b,
-            heading=self._heading,
             payload=self._payload,
         )
-        self._heading[0] = self._yaw()
+        self.memory = PlantMemory(self._yaw(), self._welded())
 
-    def _payload_arrays(self, model: mujoco.MjModel, payload: Payload | None) -> PayloadArrays:
+    def _welded(self) -> bool:
+        return self.payload is not None and self.payload.mode == "fixed"
+
+    def _payload_arrays(
+        self, model: mujoco.MjModel, payload: Payload | None
+    ) -> NoPayload | MujocoPayload:
         """The payload's arrays; the robot's own mass properties from the compiled model."""
         has_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "payload") >= 0
         if has_body != (payload is not None):
@@ -318,18 +355,17 @@ class MujocoPlant:
         wheels = sum(float(model.body(f"wheel_{s}").mass[0]) for s in ("right", "left"))
         robot = (total, inertia, total - wheels, self.d)
         if payload is None:
-            return no_payload(robot)
+            return NoPayload(robot)
         chassis = model.body("chassis")
         geom = model.geom("chassis_visual")
         front = float(geom.pos[0] + geom.size[0])
         rear = float(geom.pos[0] - geom.size[0])
         half = float(payload.size[2])
         top = float(model.body("payload").pos[2] - half - chassis.pos[2])
-        return PayloadArrays(
-            True, payload.mode == "slide", payload.release_time,
+        return MujocoPayload(
+            payload.mode == "slide", payload.release_time,
             int(model.joint("payload").qposadr[0]), payload.mass, payload.yaw_inertia, half,
             (rear, front, float(geom.size[1]), top), robot,
-            np.ones(1) if payload.mode == "fixed" else np.zeros(1), np.zeros((2, 3)),
         )  # fmt: skip
 
     # -- time ----------------------------------------------------------------------------
@@ -379,12 +415,12 @@ class MujocoPlant:
             data.qvel[dof_wheel] = speed / radius
         if self.payload is not None:
             self._reset_payload(x - self.d * c, y - self.d * s, phi, u, w)
-        self._heading[0] = phi
+        self.memory = PlantMemory(phi, self._welded())
         mujoco.mj_forward(m, data)
 
     def _reset_payload(self, x0: float, y0: float, phi: float, u: float, w: float) -> None:
         """The payload on the deck, with the chassis at ``(x0, y0)`` (P0) heading ``phi``."""
-        assert self.payload is not None
+        assert self.payload is not None and isinstance(self._payload, MujocoPayload)
         data, pl = self.data, self._payload
         c, s = math.cos(phi), math.sin(phi)
         x, y = self.payload.position
@@ -396,7 +432,6 @@ class MujocoPlant:
         # Rigid motion with the chassis: v = v_P0 + w z x (R p); angular velocity (0, 0, w).
         data.qvel[dof : dof + 3] = (u * c - w * (s * x + c * y), u * s + w * (c * x - s * y), 0)
         data.qvel[dof + 3 : dof + 6] = (0.0, 0.0, w)
-        pl.attached[0] = 1.0 if self.payload.mode == "fixed" else 0.0
 
     def _yaw(self) -> float:
         """Yaw of the chassis (rad, wrapped) from the free-joint quaternion."""
@@ -405,9 +440,9 @@ class MujocoPlant:
         return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
     def read(self) -> Reading:
-        """:func:`mujoco_read` now."""
-        a = self.arrays
-        return mujoco_read(a.qpos, a.qvel, a.idx, a.d, a.heading, a.r, a.b, a.payload, a.eq_active)
+        """:func:`mujoco_read` now (the heading continued in :attr:`memory`)."""
+        reading, self.memory = mujoco_read(self.arrays, self.memory)
+        return reading
 
     def pose(self) -> Array:
         """``(x, y, phi)``, shape ``(3,)``: world x, y of Pc (m) and the unwrapped yaw (rad)."""
@@ -440,7 +475,7 @@ class MujocoPlant:
     @property
     def heading(self) -> float:
         """The unwrapped yaw of the last reading (rad)."""
-        return float(self._heading[0])
+        return float(self.memory.heading)
 
     # -- inputs --------------------------------------------------------------------------
     def set_torques(self, tau: ArrayLike) -> None:
@@ -462,7 +497,8 @@ class MujocoPlant:
             raise ValueError(f"n must be >= 0, got {n}")
         if n:
             mujoco.mj_step(self.model, self.data, n)
-            self._heading[0] += wrap_angle(self._yaw() - self._heading[0])
+            heading = self.memory.heading
+            self.memory = self.memory._replace(heading=heading + wrap_angle(self._yaw() - heading))
 
     def python_step(self, model_ptr: int, data_ptr: int) -> None:
         """One ``mj_step`` from Python: the interpreted step loop's physics step."""

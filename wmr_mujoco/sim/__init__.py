@@ -6,7 +6,8 @@
 :mod:`.sensor`      the measurement model (noise, delay)
 :mod:`.kernel`      the step loop compiled with numba, cached by what it inlines
 :mod:`.metrics`     the summary metrics, accumulated block by block
-:mod:`.simulate`    the chunked driver (recorders, progress, Ctrl-C) and the result
+:mod:`.simulate`    the chunked driver of a run or a population (recorders, progress,
+                    Ctrl-C) and the results
 :mod:`.callback`    a controller as MuJoCo's control callback
 :mod:`.options`     the options of a run
 ==================  ====================================================================
@@ -16,10 +17,19 @@ from __future__ import annotations
 
 from wmr_mujoco.sim.callback import MujocoControlCallback
 from wmr_mujoco.sim.options import SensorOptions, SimOptions, whole_multiple
-from wmr_mujoco.sim.simulate import CHUNK, Recorder, RecorderError, SimResult, simulate
+from wmr_mujoco.sim.simulate import (
+    CHUNK,
+    Member,
+    Recorder,
+    RecorderError,
+    SimResult,
+    simulate,
+    simulate_population,
+)
 
 __all__ = [
     "CHUNK",
+    "Member",
     "MujocoControlCallback",
     "Recorder",
     "RecorderError",
@@ -27,5 +37,6 @@ __all__ = [
     "SimOptions",
     "SimResult",
     "simulate",
+    "simulate_population",
     "whole_multiple",
 ]

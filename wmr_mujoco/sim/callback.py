@@ -24,9 +24,9 @@ from wmr_mujoco.plant.motor import MotorParams, make_motor
 from wmr_mujoco.plant.mujoco import MujocoPlant
 from wmr_mujoco.reference import Reference
 from wmr_mujoco.signals import WIDTH
-from wmr_mujoco.sim.loop import control_period
+from wmr_mujoco.sim.loop import LoopState, control_period
 from wmr_mujoco.sim.options import SensorOptions, whole_multiple
-from wmr_mujoco.sim.sensor import make_sensor
+from wmr_mujoco.sim.sensor import NO_COUNTS, make_sensor
 
 Array = NDArray[np.float64]
 
@@ -85,6 +85,7 @@ class MujocoControlCallback:
             odometry_b=opts.odometry_b,
         )
         self._motor = make_motor(motor)
+        self._state: LoopState | None = None
         self._tau = (0.0, 0.0)
         self._noise_std = np.array((*opts.pose_noise, *opts.velocity_noise))
         self._rng = np.random.default_rng(seed)
@@ -107,10 +108,13 @@ class MujocoControlCallback:
                 else np.zeros(5)
             )
             ref = np.array(_sample(self.reference, k * self.control_dt))
-            _, self.last, act, _ = control_period(
-                self.plant.arrays, self._sensor, self._motor, self.controller, None, k,
+            if self._state is None:  # the plant's memory as its reset left it
+                self._state = LoopState(self.plant.memory, NO_COUNTS, (0.0, 0.0), None)
+            _, self.last, act, self._state = control_period(
+                self.plant.arrays, self._sensor, self._motor, self.controller, self._state, k,
                 k * self.control_dt, self.control_dt, noise, ref, tau_d[0], tau_d[1], self.row,
             )  # fmt: skip
+            self.plant.memory = self._state.plant
             self._tau = (act.tau_r, act.tau_l)
             self.calls += 1
         assert self.last is not None

@@ -5,8 +5,12 @@
 with every package function it calls, found by walking their code: each is registered
 with numba (``register_jitable``) and inlined as it is, so the compiled loop computes what
 the Python loop computes (``tests/unit/test_step_loop.py`` compares them bit for bit).
-:func:`~wmr_mujoco.sim.loop.control_step` gets its compiled meaning here: the built-in
-two-loop controllers' :func:`~wmr_mujoco.control.two_loop.two_loop_step`.
+
+The loop's seams are ``functools.singledispatch`` functions (the plant's calls, the
+encoders, the motors, the controller's ``control_step``, the torque laws...): each gets a
+numba overload here that picks, at compile time, the implementation registered for the
+type of its first argument. numba thus specialises the loop for the plant, sensor, motors
+and controller it is called with, and the dispatch costs nothing at run time.
 
 numba caches compiled code on disk, but it notices only edits of the compiled function's
 own file; the cache folder of each entry point is therefore named after a hash of the
@@ -33,14 +37,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from wmr_mujoco.control.two_loop import two_loop_step
 from wmr_mujoco.reference import reference_block
 from wmr_mujoco.sim import loop
 
 PACKAGE = "wmr_mujoco"
-
-_OVERLOADED: dict[Callable[..., Any], Callable[..., Any]] = {loop.control_step: two_loop_step}
-"""Functions whose compiled meaning differs from their Python one -> the compiled one."""
 
 
 def available() -> str | None:
@@ -88,8 +88,9 @@ def ran_interpreted(steps: int) -> None:
     _interpreted[0] += steps
 
 
-def _ours(obj: Any) -> bool:
-    return getattr(obj, "__module__", "").split(".")[0] == PACKAGE
+def _ours(obj: Any, modules: frozenset[str]) -> bool:
+    module = getattr(obj, "__module__", None) or ""
+    return module.split(".")[0] == PACKAGE or module in modules
 
 
 def _names(code: types.CodeType) -> Iterator[str]:
@@ -99,28 +100,44 @@ def _names(code: types.CodeType) -> Iterator[str]:
             yield from _names(const)
 
 
-def reachable(*roots: Callable[..., Any]) -> dict[str, Any]:
-    """Every object of the package the compiled ``roots`` use, by qualified name:
-    functions (called by name from their module's globals, transitively), the NamedTuple
-    and IntEnum classes they construct or compare with, and module-level constants."""
+def is_seam(fn: Any) -> bool:
+    """Whether ``fn`` is a ``functools.singledispatch`` function (a seam of the loop)."""
+    return callable(getattr(fn, "dispatch", None)) and hasattr(fn, "registry")
+
+
+def _key(fn: Any) -> str:
+    # Implementations registered on a seam often share the name ``_``: the line tells them apart.
+    # A seam shares its name with its default implementation: the key tells them apart.
+    if is_seam(fn):
+        return f"{fn.__module__}.{fn.__qualname__} (seam)"
+    code = fn.__code__
+    line = f":{code.co_firstlineno}" if fn.__name__ == "_" else ""
+    return f"{fn.__module__}.{fn.__qualname__}{line}"
+
+
+def reachable(*roots: Callable[..., Any], modules: frozenset[str] = frozenset()) -> dict[str, Any]:
+    """Every object of the package (and of ``modules``, a plugin's) the compiled ``roots``
+    use, by qualified name: functions (called by name from their module's globals,
+    transitively), every implementation of a seam they call, the NamedTuple and IntEnum
+    classes they construct or compare with, and module-level constants."""
     found: dict[str, Any] = {}
     todo = list(roots)
     while todo:
         fn = todo.pop()
-        if fn in _OVERLOADED:  # its Python body is not compiled: its compiled meaning is
-            todo.append(_OVERLOADED[fn])
-            continue
-        key = f"{fn.__module__}.{fn.__qualname__}"
+        key = _key(fn)
         if key in found:
             continue
         found[key] = fn
+        if is_seam(fn):
+            todo.extend(f for f in fn.registry.values() if _ours(f, modules))  # type: ignore[attr-defined]
+            continue
         for name in set(_names(fn.__code__)):
             obj = fn.__globals__.get(name)
             if obj is None:
                 continue
-            if isinstance(obj, types.FunctionType) and _ours(obj):
+            if isinstance(obj, types.FunctionType) and _ours(obj, modules):
                 todo.append(obj)
-            elif isinstance(obj, type) and _ours(obj):
+            elif isinstance(obj, type) and _ours(obj, modules):
                 found[f"{obj.__module__}.{obj.__qualname__}"] = obj
             elif isinstance(obj, types.ModuleType) and obj.__name__.startswith(PACKAGE):
                 raise TypeError(
@@ -159,32 +176,55 @@ def cache_root() -> str:
 _REGISTERED: set[Callable[..., Any]] = set()
 
 
+def _overload_seam(seam: Any) -> None:
+    """A numba overload of ``seam`` that calls the implementation registered for the type
+    of the first argument (a NamedTuple's class; ``object``'s for any other type)."""
+    from numba.extending import overload
+
+    params = list(inspect.signature(seam.registry[object]).parameters)
+    args = ", ".join(params)
+    # numba matches the parameters of the overload and of its implementation by name, so
+    # both are written out with the seam's own parameter names.
+    source = (
+        f"def typing({args}):\n"
+        f"    impl = pick({params[0]})\n"
+        f"    def call({args}):\n"
+        f"        return impl({args})\n"
+        f"    return call\n"
+    )
+
+    def pick(numba_type: Any) -> Any:
+        cls = getattr(numba_type, "instance_class", None)
+        return seam.dispatch(cls if isinstance(cls, type) else object)
+
+    namespace: dict[str, Any] = {"pick": pick}
+    exec(source, namespace)
+    overload(seam)(namespace["typing"])
+
+
 def _register(objects: dict[str, Any]) -> None:
-    from numba.extending import overload, register_jitable
-
-    if loop.control_step not in _REGISTERED:
-        _REGISTERED.add(loop.control_step)
-
-        # numba matches the parameters, annotations included: none here, as in the impl.
-        @overload(loop.control_step)
-        def _compiled_control_step(controller, state, dt, t, pose, v, ref):
-            def impl(controller, state, dt, t, pose, v, ref):
-                return two_loop_step(controller, state, dt, t, pose, v, ref)
-
-            return impl
+    from numba.extending import register_jitable
 
     for obj in objects.values():
-        if isinstance(obj, types.FunctionType) and obj not in _REGISTERED:
-            _REGISTERED.add(obj)
+        if not isinstance(obj, types.FunctionType) or obj in _REGISTERED:
+            continue
+        _REGISTERED.add(obj)
+        if is_seam(obj):
+            _overload_seam(obj)
+        else:
             register_jitable(obj)
 
 
 @functools.cache
-def compiled(fn: Callable[..., Any]) -> Any:
-    """``fn`` compiled by numba with everything it calls (module docstring), cached on disk."""
+def compiled(fn: Callable[..., Any], modules: frozenset[str] = frozenset()) -> Any:
+    """``fn`` compiled by numba with everything it calls (module docstring), cached on disk.
+
+    ``modules``: the modules of a plugin whose functions the compiled code may call too
+    (a compiled controller's step function); they get a cache of their own.
+    """
     import numba
 
-    objects = reachable(fn)
+    objects = reachable(fn, modules=modules)
     _register(objects)
     folder = os.path.join(cache_root(), f"{fn.__name__}-{fingerprint(objects)}")
     numba.config.CACHE_DIR = folder  # type: ignore[attr-defined]
@@ -240,9 +280,31 @@ def mj_step_function() -> Any:
     return MjStep()
 
 
-def step_loop() -> Any:
-    """The compiled :func:`~wmr_mujoco.sim.loop.run_steps`."""
-    return compiled(loop.run_steps)
+def step_loop(modules: frozenset[str] = frozenset()) -> Any:
+    """The compiled :func:`~wmr_mujoco.sim.loop.run_steps` (with a plugin's ``modules``)."""
+    return compiled(loop.run_steps, modules)
+
+
+def member_loop(modules: frozenset[str] = frozenset()) -> Any:
+    """The compiled :func:`~wmr_mujoco.sim.loop.run_members` (with a plugin's ``modules``)."""
+    return compiled(loop.run_members, modules)
+
+
+def type_of(*values: Any) -> tuple[Any, ...]:
+    """numba's types of ``values``: what a compiled call specialises on."""
+    import numba
+
+    return tuple(numba.typeof(v) for v in values)
+
+
+def typed_list(items: list[Any]) -> Any:
+    """``items`` as a numba typed list (the compiled loop indexes it; its items share a type)."""
+    from numba.typed import List
+
+    out = List()
+    for item in items:
+        out.append(item)
+    return out
 
 
 def reference_sampler() -> Any:

@@ -1,12 +1,14 @@
 """The step loop, written once: events, read, sense, reference, kinematic and torque loops,
 motors, record, check, then actuate, disturb and step the physics.
 
-:func:`run_steps` is the loop of every run, on both plants and with every controller. It is
-compiled by numba for the built-in controllers (:mod:`wmr_mujoco.sim.kernel`) and runs as
-Python for a Python plugin controller; the code is the same. Its one call into the
-controller is :func:`control_step`: from Python it asks any
-:class:`~wmr_mujoco.control.Controller` object, compiled it is
-:func:`~wmr_mujoco.control.two_loop.two_loop_step` of the built-in two-loop controllers.
+:func:`run_steps` is the loop of every run, on both plants and with every controller, and
+:func:`run_members` runs it for each member of a population in turn. They are compiled by
+numba for every controller that is a configuration and a step function
+(:func:`~wmr_mujoco.control.protocol.control_step`; :mod:`wmr_mujoco.sim.kernel`), and run as
+Python for a Python plugin controller; the code is the same. Every seam the loop calls
+(the plant's :func:`~wmr_mujoco.plant.drive.read` and the rest, the sensor's encoders, the
+motors, the controller) dispatches on the type of its first argument, so the compiled loop is
+specialised for the plant, sensor, motors and controller it drives.
 :func:`control_period` is the first half of a period, which MuJoCo's control callback
 (:mod:`wmr_mujoco.sim.callback`) reuses.
 
@@ -14,8 +16,8 @@ Like dm_control's ``Environment.step``: before the physics (the scenario's event
 a payload's release, read, sense, control, motors, record), ``substeps`` physics steps
 with the wheel torques held and ``tau_d`` refreshed every step, after (a MuJoCo warning
 stops the run). A divergence stops the run with a :class:`Stop` code instead of raising.
-The motors (:mod:`wmr_mujoco.plant.motor`) turn the controller's torque command into the
-torque the wheels receive; without them it is the command itself.
+What a period leaves for the next (the heading, the encoders' counts, the motor currents,
+the controller's adaptive state) is the :class:`LoopState` the loop carries.
 """
 
 from __future__ import annotations
@@ -28,13 +30,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from wmr_mujoco.control.protocol import ControlOutput
-from wmr_mujoco.plant.arrays import PlantArrays, Reading
+from wmr_mujoco.control.protocol import ControlOutput, control_step
+from wmr_mujoco.plant.arrays import PlantMemory, Reading
 from wmr_mujoco.plant.drive import actuate, advance, events, problem, read
-from wmr_mujoco.plant.motor import Actuation, Motor, motor_step
-from wmr_mujoco.reference import ReferenceSample
+from wmr_mujoco.plant.motor import Actuation, Currents, motor_step
 from wmr_mujoco.signals import write_row
-from wmr_mujoco.sim.sensor import Sensor, encoders, sense
+from wmr_mujoco.sim.sensor import EncoderMemory, Sensor, encoders, sense
 
 Array = NDArray[np.float64]
 Pair = tuple[float, float]
@@ -77,26 +78,29 @@ def divergence(reading: Reading, tau: Pair, ref: Array, limits: Limits) -> Stop:
     return Stop.OK
 
 
-def control_step(
-    controller: Any, state: Any, dt: float, t: float, pose: Triple, v: Pair, ref: Array
-) -> tuple[ControlOutput, Any]:
-    """The loop's one call into the controller: ``(ControlOutput, next state)``.
+class LoopState(NamedTuple):
+    """What one control period leaves for the next.
 
-    From Python, ``controller`` is any :class:`~wmr_mujoco.control.Controller` object (it
-    keeps its own state; ``state`` passes through). Compiled, ``controller`` is a
-    :class:`~wmr_mujoco.control.two_loop.TwoLoopConfig` and ``state`` its
-    :class:`~wmr_mujoco.control.two_loop.TwoLoopState` (:mod:`wmr_mujoco.sim.kernel`).
+    Attributes:
+        plant: the plant's memory (heading, payload attached).
+        encoders: the encoders' last counts.
+        currents: the motor currents (A).
+        controller: the controller's state (``None`` for a Python controller, which keeps
+            its own).
     """
-    sample = ReferenceSample(np.array(ref[0:3]), np.array(ref[3:5]), np.array(ref[5:7]))
-    return controller.compute(t, pose, v, sample), state
+
+    plant: PlantMemory
+    encoders: EncoderMemory
+    currents: Currents
+    controller: Any
 
 
 def control_period(
-    plant: PlantArrays,
+    plant: Any,
     sensor: Sensor,
-    motor: Motor,
+    motor: Any,
     controller: Any,
-    state: Any,
+    state: LoopState,
     k: int,
     t: float,
     dt: float,
@@ -105,15 +109,16 @@ def control_period(
     tau_d_r: float,
     tau_d_l: float,
     row: Array,
-) -> tuple[Reading, ControlOutput, Actuation, Any]:
+) -> tuple[Reading, ControlOutput, Actuation, LoopState]:
     """Before the physics of control step ``k`` at time ``t``: the plant's events, read it,
     sense (encoders too), run the controller for a period of ``dt`` (s), drive the motors,
     write the step's row. Returns the reading, the controller's output, the wheel torques
-    to hold and the controller's next state."""
-    events(plant, t)
-    reading = read(plant)
-    enc = encoders(
-        sensor,
+    to hold and the state for the next period."""
+    memory = events(plant, state.plant, t)
+    reading, memory = read(plant, memory)
+    enc, counts = encoders(
+        sensor.encoders,
+        state.encoders,
         reading.wheel_angle_r,
         reading.wheel_angle_l,
         reading.wheel_speed_r,
@@ -121,9 +126,10 @@ def control_period(
         dt,
     )
     pose, v = sense(sensor, k, reading.x, reading.y, reading.phi, reading.u, reading.w, enc, noise)
-    out, state = control_step(controller, state, dt, t, pose, v, ref)
-    act = motor_step(
+    out, adaptive = control_step(controller, state.controller, dt, t, pose, v, ref)
+    act, currents = motor_step(
         motor,
+        state.currents,
         out.tau[0],
         out.tau[1],
         enc.omega_r,
@@ -133,16 +139,16 @@ def control_period(
         dt,
     )
     write_row(row, t, reading, pose, v, ref, out, tau_d_r, tau_d_l, act, enc)
-    return reading, out, act, state
+    return reading, out, act, LoopState(memory, counts, currents, adaptive)
 
 
 def run_steps(
     mj_step: Callable[[int, int], None],
-    plant: PlantArrays,
+    plant: Any,
     sensor: Sensor,
-    motor: Motor,
+    motor: Any,
     controller: Any,
-    state: Any,
+    state: LoopState,
     k0: int,
     substeps: int,
     control_dt: float,
@@ -152,13 +158,14 @@ def run_steps(
     noise: Array,
     limits: Limits,
     out: Array,
-) -> tuple[int, Stop, Any]:
+) -> tuple[int, Stop, LoopState]:
     """Run control steps ``k0, k0 + 1, ...`` until ``out`` is full or the run must stop.
 
     Args:
         mj_step: MuJoCo's ``mj_step(model, data)`` (C function or Python callable).
-        plant: the plant's arrays; ``sensor``: the sensor's memory; ``motor``: the motors.
-        controller, state: what :func:`control_step` takes.
+        plant: the plant's arrays; ``sensor``: the sensor; ``motor``: the motors.
+        controller: what :func:`~wmr_mujoco.control.protocol.control_step` takes.
+        state: the loop's state after control step ``k0 - 1``.
         k0: index of the first control step; ``substeps``: physics steps per control step.
         control_dt, dt: control period and physics step (s).
         ref: ``(n, 7)`` reference samples ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')``.
@@ -168,8 +175,8 @@ def run_steps(
         out: ``(n, WIDTH)`` rows to write (:mod:`wmr_mujoco.signals`).
 
     Returns:
-        ``(steps done, why it stopped, the controller's next state)``; the rows of the
-        steps done are written, including that of a step that diverged.
+        ``(steps done, why it stopped, the loop's state)``; the rows of the steps done are
+        written, including that of a step that diverged.
     """
     n = out.shape[0]
     code = Stop.OK
@@ -187,8 +194,52 @@ def run_steps(
             break
         for i in range(substeps):
             actuate(plant, act.tau_r, act.tau_l, tau_d[j + i, 0], tau_d[j + i, 1])
-            advance(mj_step, plant, dt)
+            advance(plant, mj_step, state.plant, dt)
         if problem(plant):
             code = Stop.WARNING
             break
     return k, code, state
+
+
+class Setup(NamedTuple):
+    """What a member of a population runs with: its plant's arrays, sensor, motors,
+    controller and divergence bounds (:func:`run_steps`'s arguments of those names)."""
+
+    plant: Any
+    sensor: Sensor
+    motor: Any
+    controller: Any
+    limits: Limits
+
+
+def run_members(
+    mj_step: Callable[[int, int], None],
+    setups: Any,
+    states: Any,
+    active: NDArray[np.bool_],
+    k0: int,
+    substeps: int,
+    control_dt: float,
+    dt: float,
+    refs: Any,
+    tau_ds: Any,
+    noises: Any,
+    outs: Any,
+    done: NDArray[np.int64],
+    codes: NDArray[np.int64],
+) -> None:
+    """:func:`run_steps` for each active member ``i`` of a population in turn, from control
+    step ``k0``: ``setups[i]`` and ``refs[i]``, ``tau_ds[i]``, ``noises[i]``, ``outs[i]`` are
+    its arguments, ``states[i]`` its state (replaced by the next one), and ``done[i]``,
+    ``codes[i]`` receive the steps it ran and why it stopped. A single run is a population
+    of one."""
+    for i in range(len(setups)):
+        if active[i]:
+            s = setups[i]
+            k, code, state = run_steps(
+                mj_step, s.plant, s.sensor, s.motor, s.controller, states[i], k0, substeps,
+                control_dt, dt, refs[i], tau_ds[i], noises[i], s.limits, outs[i],
+            )  # fmt: skip
+            states[i] = state
+            done[i] = k
+            codes[i] = code

@@ -17,7 +17,8 @@ velocity ``(u, w)`` is the true one plus noise, or, with wheel encoders
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from functools import singledispatch
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,29 +28,41 @@ Pair = tuple[float, float]
 Triple = tuple[float, float, float]
 
 
+class NoEncoders(NamedTuple):
+    """The velocity is measured directly (true velocity, plus noise)."""
+
+
+class WheelEncoders(NamedTuple):
+    """Wheel encoders and odometry (module docstring).
+
+    Attributes:
+        cpr: counts per wheel revolution.
+        odometry_r, odometry_b: the wheel radius and half axle (m) odometry assumes.
+    """
+
+    cpr: int
+    odometry_r: float
+    odometry_b: float
+
+
 class Sensor(NamedTuple):
-    """The sensor's memory for the step loop.
+    """The sensor for the step loop.
 
     Attributes:
         delay: measurement delay in control periods.
         history: ``(delay + 1, 5)`` the last measurements ``(x, y, phi, u, w)``, a ring
             indexed by the control step.
         noisy: whether the noise rows are added.
-        cpr: encoder counts per wheel revolution; 0: no encoders (true velocity).
-        odometry_r, odometry_b: the wheel radius and half axle (m) odometry assumes.
-        counts: ``(3,)`` the last counts ``(right, left)`` and whether there are any (1.0).
+        encoders: :class:`NoEncoders` or :class:`WheelEncoders`.
     """
 
     delay: int
     history: Array
     noisy: bool
-    cpr: int
-    odometry_r: float
-    odometry_b: float
-    counts: Array
+    encoders: Any
 
 
-class Encoders(NamedTuple):
+class EncoderReading(NamedTuple):
     """One control step's encoder readings: counts and speed estimates ``[right, left]``
     (counts 0 without encoders; the speed estimate is then the true hinge speed)."""
 
@@ -57,6 +70,18 @@ class Encoders(NamedTuple):
     count_l: float
     omega_r: float
     omega_l: float
+
+
+class EncoderMemory(NamedTuple):
+    """The encoders' last counts ``(right, left)``, and whether there is a last reading."""
+
+    count_r: float
+    count_l: float
+    started: bool
+
+
+NO_COUNTS = EncoderMemory(0.0, 0.0, False)
+"""The encoders' memory before their first reading."""
 
 
 def make_sensor(
@@ -69,34 +94,77 @@ def make_sensor(
 ) -> Sensor:
     """A sensor with ``delay`` control periods of delay and an empty history; with
     ``cpr > 0``, wheel encoders and odometry with ``odometry_r``, ``odometry_b`` (m)."""
-    return Sensor(
-        int(delay),
-        np.zeros((int(delay) + 1, 5)),
-        bool(noisy),
-        int(cpr),
-        float(odometry_r),
-        float(odometry_b),
-        np.zeros(3),
+    enc: NoEncoders | WheelEncoders = (
+        WheelEncoders(int(cpr), float(odometry_r), float(odometry_b)) if cpr > 0 else NoEncoders()
     )
+    return Sensor(int(delay), np.zeros((int(delay) + 1, 5)), bool(noisy), enc)
 
 
+@singledispatch
 def encoders(
-    sensor: Sensor, angle_r: float, angle_l: float, speed_r: float, speed_l: float, dt: float
-) -> Encoders:
+    enc: Any,
+    memory: EncoderMemory,
+    angle_r: float,
+    angle_l: float,
+    speed_r: float,
+    speed_l: float,
+    dt: float,
+) -> tuple[EncoderReading, EncoderMemory]:
     """The encoders' counts of the hinge ``angle``s (rad) and their speed estimates over the
-    control period ``dt`` (s), updating the sensor's memory (module docstring); without
-    encoders the true hinge ``speed``s (rad/s)."""
-    if sensor.cpr == 0:
-        return Encoders(0.0, 0.0, speed_r, speed_l)
-    per_rad = sensor.cpr / (2.0 * math.pi)
+    control period ``dt`` (s), and the counts to remember (module docstring)."""
+    raise TypeError(f"not encoders: {type(enc).__name__}")
+
+
+@encoders.register
+def _(
+    enc: NoEncoders,
+    memory: EncoderMemory,
+    angle_r: float,
+    angle_l: float,
+    speed_r: float,
+    speed_l: float,
+    dt: float,
+) -> tuple[EncoderReading, EncoderMemory]:
+    # Without encoders, the true hinge speeds (rad/s).
+    return EncoderReading(0.0, 0.0, speed_r, speed_l), memory
+
+
+@encoders.register
+def _(
+    enc: WheelEncoders,
+    memory: EncoderMemory,
+    angle_r: float,
+    angle_l: float,
+    speed_r: float,
+    speed_l: float,
+    dt: float,
+) -> tuple[EncoderReading, EncoderMemory]:
+    per_rad = enc.cpr / (2.0 * math.pi)
     c_r, c_l = math.floor(angle_r * per_rad), math.floor(angle_l * per_rad)
-    last = sensor.counts
-    if last[2] == 0.0:  # the first reading: no difference yet
-        last[0], last[1], last[2] = c_r, c_l, 1.0
-    om_r = (c_r - last[0]) / (per_rad * dt)
-    om_l = (c_l - last[1]) / (per_rad * dt)
-    last[0], last[1] = c_r, c_l
-    return Encoders(float(c_r), float(c_l), om_r, om_l)
+    now = EncoderMemory(float(c_r), float(c_l), True)
+    last = memory if memory.started else now  # no difference at the first reading
+    om_r = (c_r - last.count_r) / (per_rad * dt)
+    om_l = (c_l - last.count_l) / (per_rad * dt)
+    return EncoderReading(now.count_r, now.count_l, om_r, om_l), now
+
+
+@singledispatch
+def measured_velocity(enc: Any, u: float, w: float, reading: EncoderReading) -> Pair:
+    """The velocity ``(u, w)`` the sensor measures before noise: odometry from the
+    encoders' speed estimates, else the true velocity."""
+    raise TypeError(f"not encoders: {type(enc).__name__}")
+
+
+@measured_velocity.register
+def _(enc: NoEncoders, u: float, w: float, reading: EncoderReading) -> Pair:
+    return u, w
+
+
+@measured_velocity.register
+def _(enc: WheelEncoders, u: float, w: float, reading: EncoderReading) -> Pair:
+    r, b = enc.odometry_r, enc.odometry_b
+    return (0.5 * r * (reading.omega_r + reading.omega_l),
+            0.5 * r * (reading.omega_r - reading.omega_l) / b)  # fmt: skip
 
 
 def sense(
@@ -107,7 +175,7 @@ def sense(
     phi: float,
     u: float,
     w: float,
-    enc: Encoders,
+    enc: EncoderReading,
     noise: Array,
 ) -> tuple[Triple, Pair]:
     """The pose of Pc and velocity of P0 the controller sees at control step ``k``.
@@ -116,10 +184,7 @@ def sense(
     white noise first (``noise`` is this step's ``(5,)`` draw, already scaled by the
     standard deviations), then the delay: the measurement of step ``max(k - delay, 0)``.
     """
-    if sensor.cpr > 0:
-        r, b = sensor.odometry_r, sensor.odometry_b
-        u = 0.5 * r * (enc.omega_r + enc.omega_l)
-        w = 0.5 * r * (enc.omega_r - enc.omega_l) / b
+    u, w = measured_velocity(sensor.encoders, u, w, enc)
     if sensor.noisy:
         pose_m = (x + noise[0], y + noise[1], phi + noise[2])
         v_m = (u + noise[3], w + noise[4])

@@ -1,13 +1,15 @@
 """Where the runs of a batch execute: in this process, on a local process pool, or on Dask.
 
 Every executor takes the plans to run, a ``record`` callback (called in this process, in
-this thread, once per finished run) and the ``job`` that runs one plan (:func:`run_job` by
-default; the tests pass jobs that fail on purpose). None of them stops for a failing run:
-an exception inside a run is an ``error`` result (the job catches it), and a worker that
-dies costs a retry.
+this thread, once per finished run) and the ``job`` that runs them (:data:`run_job` by
+default; the tests pass jobs that fail on purpose). Each hands out populations of runs
+(:func:`population_size`), which the job steps together
+(:meth:`RunJob.population`, :func:`wmr_mujoco.runner.run_population`). None of them stops
+for a failing run: an exception inside a run is an ``error`` result (the job catches it),
+and a worker that dies costs a retry, one run at a time.
 
-- :func:`execute_inline`: one run after the other in this process. For small batches,
-  where starting workers would cost more than they save; Ctrl-C stops it between runs.
+- :func:`execute_inline`: in this process. For small batches, where starting workers would
+  cost more than they save; Ctrl-C stops it between populations.
 - :func:`execute_pool`: a local process pool. On Linux its workers are forked from this
   process after :func:`warm_up` has imported and loaded everything a run needs (the
   compiled step loop included), so they start at once, warm; elsewhere they are spawned.
@@ -31,6 +33,7 @@ from collections import Counter, deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -65,37 +68,108 @@ class SchedulerLostError(RuntimeError):
 
 
 # --------------------------------------------------------------------------- the job
-def run_job(
-    plan: RunPlan, logs_dir: Path | None = None, *, measure: Measure | None = None
-) -> RunResult:
-    """Run one plan with :func:`wmr_mujoco.runner.run`; never raises for a failing run.
-
-    ``status`` is ``ok``, ``diverged``, ``error`` (the exception's type and text in
-    ``error``) or ``interrupted`` (Ctrl-C reached the run: not a result). With
-    ``logs_dir`` the run's ``run.mcap`` and ``summary.json`` go to ``logs_dir/<run_id>/``.
-    ``measure`` adds its entries to the summary (``functools.partial(run_job, measure=f)``
-    is a job too).
-    """
-    try:
-        out = None
-        if logs_dir is not None:
-            out = logs_dir / plan.run_id
-            if out.exists():  # left by an attempt that did not finish: not a result
-                shutil.rmtree(out)
-        # The log is written in this process: a batch runs a worker on every core, so a
-        # writer process per run would only add its start (about 0.3 s) and take a core
-        # from another worker.
-        outcome = runner.run(
-            plan.scenario, out, log=out is not None, progress=False, background_log=False
-        )
-        extra = measure(plan, outcome) if measure is not None else {}
-    except Exception as exc:
-        return error_result(exc)
+def _result(outcome: runner.RunOutcome | Exception, extra: Mapping[str, Any]) -> RunResult:
+    if isinstance(outcome, Exception):
+        return error_result(outcome)
     result = outcome.result
     status: JobStatus = (
         "interrupted" if result.interrupted else "diverged" if result.diverged else "ok"
     )
     return RunResult(status, summary={**outcome.summary, **extra})
+
+
+@dataclass(frozen=True)
+class RunJob:
+    """The job of a batch: runs plans with :mod:`wmr_mujoco.runner`, never raising for a
+    failing run.
+
+    ``status`` is ``ok``, ``diverged``, ``error`` (the exception's type and text in
+    ``error``) or ``interrupted`` (Ctrl-C reached the run: not a result). With
+    ``logs_dir`` a run's ``run.mcap`` and ``summary.json`` go to ``logs_dir/<run_id>/``.
+    ``measure`` adds its entries to the summary (``RunJob(measure=f)``), measured on the
+    run's signals in the worker.
+
+    Called with one plan it runs one; :meth:`population` runs several as one population
+    (:func:`~wmr_mujoco.runner.run_population`): a task of the pool or of Dask.
+    """
+
+    measure: Measure | None = None
+    threads: int = 1
+
+    def __call__(self, plan: RunPlan, logs_dir: Path | None = None) -> RunResult:
+        return self.population([plan], logs_dir)[0]
+
+    def population(self, plans: Sequence[RunPlan], logs_dir: Path | None = None) -> list[RunResult]:
+        """Run ``plans`` as one population; their results in order."""
+        dirs: list[Path | None] = []
+        for plan in plans:
+            out = None
+            if logs_dir is not None:
+                out = logs_dir / plan.run_id
+                if out.exists():  # left by an attempt that did not finish: not a result
+                    shutil.rmtree(out)
+            dirs.append(out)
+        try:
+            # The logs are written in this process: a batch runs a worker on every core, so a
+            # writer process per run would only add its start and take a core from another.
+            outcomes = runner.run_population(
+                [plan.scenario for plan in plans], dirs, log=logs_dir is not None,
+                keep_signals=self.measure is not None, threads=self.threads,
+            )  # fmt: skip
+        except Exception as exc:  # not a run's own failure (those are in outcomes)
+            return [error_result(exc) for _ in plans]
+        results = []
+        for plan, outcome in zip(plans, outcomes, strict=True):
+            extra: Mapping[str, Any] = {}
+            if self.measure is not None and not isinstance(outcome, Exception):
+                try:
+                    extra = self.measure(plan, outcome)
+                except Exception as exc:
+                    outcome = exc
+            results.append(_result(outcome, extra))
+        return results
+
+
+run_job = RunJob()
+"""The job of ``wmr batch`` (:class:`RunJob`)."""
+
+
+class _PerPlan:
+    """Any other job for several plans: one call per plan (picklable by reference)."""
+
+    def __init__(self, job: Job) -> None:
+        self.job = job
+
+    def __call__(self, plans: Sequence[RunPlan], logs_dir: Path | None = None) -> list[RunResult]:
+        out = []
+        for plan in plans:
+            try:
+                out.append(self.job(plan, logs_dir))
+            except Exception as exc:  # not raised by the run (run_job catches that)
+                out.append(error_result(exc))
+        return out
+
+
+Task = Callable[[Sequence[RunPlan], Path | None], list[RunResult]]
+"""A job for a population of plans: what the pool and Dask run as one task."""
+
+
+def population_of(job: Job) -> Task:
+    """``job`` for several plans at once: :meth:`RunJob.population`, or one call per plan of
+    any other job (a test's faulty job)."""
+    return job.population if isinstance(job, RunJob) else _PerPlan(job)
+
+
+#: The most runs of one task (a population) on the pool or on Dask. Larger tasks cost less
+#: to hand out; smaller ones lose less to a worker that dies or to a Ctrl-C (a task's runs
+#: are recorded when it ends) and report progress more often.
+MAX_POPULATION = 16
+
+
+def population_size(n: int, workers: int) -> int:
+    """How many of ``n`` runs a task holds on ``workers``: enough tasks for four a worker,
+    at most :data:`MAX_POPULATION` runs each."""
+    return max(1, min(MAX_POPULATION, -(-n // (4 * max(workers, 1)))))
 
 
 def warm_up(scn: Scenario) -> None:
@@ -121,19 +195,25 @@ def warm_up(scn: Scenario) -> None:
 def execute_inline(
     todo: Sequence[RunPlan], record: Record, *, job: Job = run_job, logs_dir: Path | None = None
 ) -> None:
-    """Run ``todo`` one after the other in this process, recording each as it finishes.
+    """Run ``todo`` in this process, a population at a time, recording each run as its
+    population finishes.
 
     A job that raises is an ``error`` row, as on the pool. Ctrl-C (or SIGTERM through the
-    CLI) stops the batch: the run it reached is not recorded, every earlier one is.
+    CLI) stops the batch: the runs it reached are not recorded, every earlier one is.
     """
-    for plan in todo:
-        try:
-            result = job(plan, logs_dir)
-        except Exception as exc:  # not raised by the run (run_job catches that)
-            result = error_result(exc)
-        if result.status == "interrupted":
+    task = population_of(job)
+    size = population_size(len(todo), 1)
+    for start in range(0, len(todo), size):
+        plans = list(todo[start : start + size])
+        results = task(plans, logs_dir)
+        interrupted = False
+        for plan, result in zip(plans, results, strict=True):
+            if result.status == "interrupted":
+                interrupted = True
+            else:
+                record(plan, result, 1)
+        if interrupted:
             raise KeyboardInterrupt
-        record(plan, result, 1)
 
 
 # --------------------------------------------------------------------------- local pool
@@ -156,26 +236,36 @@ def _worker_init(main_pid: int) -> None:
 
 
 class _Pending:
-    """The runs not submitted yet, taken from ``todo`` one at a time: a plan of a million
+    """The runs not submitted yet, taken from ``todo`` a few at a time: a plan of a million
     runs is never held whole."""
 
     def __init__(self, todo: Sequence[RunPlan]) -> None:
         self._runs = iter(todo)
+        self._back: list[RunPlan] = []
         self._head: RunPlan | None = next(self._runs, None)
 
     def __bool__(self) -> bool:
-        return self._head is not None
-
-    @property
-    def head(self) -> RunPlan:
-        """The next run (there is one: check ``bool`` first)."""
-        assert self._head is not None
-        return self._head
+        return bool(self._back) or self._head is not None
 
     def pop(self) -> RunPlan:
-        run = self.head
+        """The next run (there is one: check ``bool`` first)."""
+        if self._back:
+            return self._back.pop()
+        run = self._head
+        assert run is not None
         self._head = next(self._runs, None)
         return run
+
+    def take(self, n: int) -> list[RunPlan]:
+        """The next runs, at most ``n`` (at least one: check ``bool`` first)."""
+        out = [self.pop()]
+        while len(out) < n and self:
+            out.append(self.pop())
+        return out
+
+    def put_back(self, runs: list[RunPlan]) -> None:
+        """Runs taken but not submitted: the next ones again."""
+        self._back.extend(reversed(runs))
 
 
 #: How long a terminated pool worker gets to exit before it is killed (s).
@@ -214,9 +304,10 @@ def execute_pool(
     logs_dir: Path | None = None,
     max_solo_deaths: int = MAX_SOLO_DEATHS,
 ) -> None:
-    """Run ``todo`` on ``workers`` local processes, recording in this process per run.
+    """Run ``todo`` on ``workers`` local processes, a population per task
+    (:func:`population_size`), recording in this process per run as tasks finish.
 
-    At most ``workers`` runs are in flight, so when a worker dies (the pool breaks and
+    At most ``workers`` tasks are in flight, so when a worker dies (the pool breaks and
     fails every pending future) the suspects are exactly the runs in flight. The pool is
     recreated and the suspects are re-run one at a time; a run whose worker dies while it
     runs alone ``max_solo_deaths`` times is recorded as ``error: worker died``.
@@ -226,23 +317,26 @@ def execute_pool(
     ctx = mp_context()
     if ctx.get_start_method() == "fork":
         warm_up(todo[0].scenario)
+    task = population_of(job)
+    size = population_size(len(todo), workers)
     pending = _Pending(todo)
     suspects: deque[RunPlan] = deque()
     attempts: Counter[str] = Counter()
     solo_deaths: Counter[str] = Counter()
-    inflight: dict[Future[RunResult], RunPlan] = {}
+    inflight: dict[Future[list[RunResult]], list[RunPlan]] = {}
     pool: ProcessPoolExecutor | None = None
 
-    def submit(plan: RunPlan) -> bool:
-        """Submit ``plan``; False if the pool broke since the last look (not an attempt)."""
+    def submit(plans: list[RunPlan]) -> bool:
+        """Submit ``plans``; False if the pool broke since the last look (not an attempt)."""
         assert pool is not None
         try:
             with forking():  # the first submit forks the workers
-                fut = pool.submit(job, plan, logs_dir)
+                fut = pool.submit(task, plans, logs_dir)
         except BrokenProcessPool:
             return False
-        attempts[plan.run_id] += 1
-        inflight[fut] = plan
+        for plan in plans:
+            attempts[plan.run_id] += 1
+        inflight[fut] = plans
         return True
 
     try:
@@ -253,11 +347,14 @@ def execute_pool(
                 )
             solo = bool(suspects)
             if solo:
-                if not inflight and submit(suspects[0]):
+                if not inflight and submit([suspects[0]]):
                     suspects.popleft()
             else:
-                while pending and len(inflight) < workers and submit(pending.head):
-                    pending.pop()
+                while pending and len(inflight) < workers:
+                    plans = pending.take(size)
+                    if not submit(plans):
+                        pending.put_back(plans)
+                        break
             if not inflight:  # broke with nothing of ours in flight: nobody to blame
                 _stop_pool(pool)
                 pool = None
@@ -269,16 +366,17 @@ def execute_pool(
                 done = set(inflight)
             lost: list[RunPlan] = []
             for fut in done:
-                plan = inflight.pop(fut)
+                plans = inflight.pop(fut)
                 exc = fut.exception()
                 if isinstance(exc, BrokenProcessPool):
-                    lost.append(plan)
-                elif exc is not None:  # not raised by the run (the job catches): pickling...
-                    record(plan, error_result(exc), attempts[plan.run_id])
-                elif fut.result().status == "interrupted":
-                    suspects.append(plan)  # not a result; run it again
-                else:
-                    record(plan, fut.result(), attempts[plan.run_id])
+                    lost.extend(plans)
+                    continue
+                results = [error_result(exc)] * len(plans) if exc is not None else fut.result()
+                for plan, result in zip(plans, results, strict=True):
+                    if result.status == "interrupted":
+                        suspects.append(plan)  # not a result; run it again
+                    else:
+                        record(plan, result, attempts[plan.run_id])
             if lost:
                 _stop_pool(pool)
                 pool = None
@@ -454,12 +552,14 @@ def execute_dask(
     job: Job = run_job,
     logs_dir: Path | None = None,
 ) -> None:
-    """Run ``todo`` on the Dask cluster of ``client`` (see :func:`connect`), recording in
-    this process as runs finish.
+    """Run ``todo`` on the Dask cluster of ``client`` (see :func:`connect`), a population per
+    task (:func:`population_size` for the cluster's threads), recording in this process as
+    tasks finish.
 
     A worker that dies mid-run costs a retry: the scheduler reschedules its tasks on
     other workers and gives up on a task after ``distributed.scheduler.allowed-failures``
-    deaths (``KilledWorker``), which is recorded as ``error: worker died``. ``--save-logs``
+    deaths (``KilledWorker``); the runs of such a task are then sent again one per task,
+    and a run that kills its workers alone is recorded as ``error: worker died``. ``--save-logs``
     needs the output folder on a file system the workers share. Raises
     :class:`SchedulerLostError` when the cluster goes away (the rest stays unrecorded).
     """
@@ -468,36 +568,46 @@ def execute_dask(
     # At most a window of runs is on the cluster at a time (the scheduler holds every
     # task it is given): the workers stay busy, a plan of a million runs is never sent
     # whole, and a lost cluster leaves the rest of the plan untouched.
-    window = max(DASK_WINDOW, 2 * sum(client.nthreads().values()))
+    threads = sum(client.nthreads().values())
+    size = population_size(len(todo), threads)
+    window = max(DASK_WINDOW, 2 * threads * size)
+    task = population_of(job)
     pending = _Pending(todo)
-    futures: dict[Any, RunPlan] = {}
+    futures: dict[Any, list[RunPlan]] = {}
+    inflight = [0]
 
-    def submit() -> Any:
-        plan = pending.pop()
-        fut = client.submit(job, plan, logs_dir, pure=False)
-        futures[fut] = plan
+    def submit(plans: list[RunPlan]) -> Any:
+        fut = client.submit(task, plans, logs_dir, pure=False)
+        futures[fut] = plans
+        inflight[0] += len(plans)
         return fut
 
-    while pending and len(futures) < window:
-        submit()
+    while pending and inflight[0] < window:
+        submit(pending.take(size))
     done = distributed.as_completed(list(futures), loop=client.loop)
     try:
         for fut in done:
-            plan = futures.pop(fut)
+            plans = futures.pop(fut)
+            inflight[0] -= len(plans)
             if fut.status == "finished":
-                res = fut.result()
-                if res.status != "interrupted":
-                    record(plan, res, 1)
+                for plan, res in zip(plans, fut.result(), strict=True):
+                    if res.status != "interrupted":
+                        record(plan, res, 1)
             elif fut.status == "cancelled" or client.status != "running":
-                # Not the run's fault: leave it unrecorded for --resume.
+                # Not the runs' fault: leave them unrecorded for --resume.
                 raise SchedulerLostError(f"--scheduler {scheduler}: lost the cluster")
             elif isinstance(err := fut.exception(), distributed.KilledWorker):
-                record(plan, error_result(WORKER_DIED), 1)
-            else:  # raised outside the run (the job catches): unpickling, imports
-                record(plan, error_result(err), 1)
+                if len(plans) == 1:
+                    record(plans[0], error_result(WORKER_DIED), 1)
+                else:  # one of them kills its worker: each alone finds which
+                    for plan in plans:
+                        done.add(submit([plan]))
+            else:  # raised outside the runs (the job catches): unpickling, imports
+                for plan in plans:
+                    record(plan, error_result(err), 1)
             fut.release()
-            if pending:
-                done.add(submit())
+            while pending and inflight[0] < window:
+                done.add(submit(pending.take(size)))
     finally:
         if futures:
             client.cancel(list(futures))

@@ -11,7 +11,6 @@ set; :data:`TUNE_JOB` runs one (the batch's job, plus :func:`measure_estimate`),
 
 from __future__ import annotations
 
-import functools
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -26,7 +25,7 @@ from wmr_mujoco import runner
 from wmr_mujoco.analysis.claims import WINDOW, Case, CaseRun, claim_estimate, disturbance_omega
 from wmr_mujoco.config import Scenario, ScenarioError, load
 from wmr_mujoco.names import PlantName
-from wmr_mujoco.sweep.executors import Job, run_job
+from wmr_mujoco.sweep.executors import Job, RunJob
 from wmr_mujoco.sweep.plan import RunPlan, get_dotted, run_id, run_seed
 from wmr_mujoco.sweep.space import (
     DEFAULT_OBJECTIVE,
@@ -333,7 +332,7 @@ def measure_estimate(plan: RunPlan, outcome: runner.RunOutcome) -> dict[str, Any
 
 
 #: The job of a trial's run: the batch's job, plus :func:`measure_estimate`.
-TUNE_JOB: Job = functools.partial(run_job, measure=measure_estimate)
+TUNE_JOB: Job = RunJob(measure=measure_estimate)
 
 
 # --------------------------------------------------------------------------- trials

@@ -6,7 +6,7 @@ import contextlib
 import os
 import sys
 
-from wmr_mujoco.recording.recorder import background_writer_main
+from wmr_mujoco.recording.writer import background_writer_main
 
 if __name__ == "__main__":
     code = background_writer_main(sys.stdin.buffer, sys.stdout.buffer)

@@ -31,6 +31,7 @@ from wmr_mujoco.recording import (
     LiveOptions,
     LiveStreamer,
     McapRecorder,
+    VideoOptions,
     end_writer,
     start_writer_process,
 )
@@ -152,7 +153,8 @@ def run(
 ) -> RunOutcome:
     """Run ``scn``; with ``out_dir`` write ``run.mcap`` and ``summary.json`` there.
 
-    ``log`` defaults to the scenario's ``output.log``. The log is written by a separate
+    ``log`` defaults to the scenario's ``output.log``; ``output.video`` films the run into
+    the log and ``video.mp4`` (:mod:`wmr_mujoco.recording.video`). The log is written by a separate
     process (``background_log``, see :class:`~wmr_mujoco.recording.BackgroundMcapRecorder`)
     unless ``live`` is on. ``compiled`` chooses the step loop as in
     :func:`~wmr_mujoco.sim.simulate`. The paper's figures are drawn from the log by
@@ -194,12 +196,21 @@ def run(
                 if writer_process is not None:
                     stack.callback(end_writer, writer_process)  # unless a recorder adopts it
                 recorders = list(extra_recorders)
+                o = scn.output
                 live_opts = (
-                    LiveOptions(host=scn.output["live_host"], port=scn.output["live_port"])
+                    LiveOptions(host=o["live_host"], port=o["live_port"], rate_hz=o["live_rate_hz"])
                     if live
                     else None
                 )
                 common = _recording_options(scn, parts) if logging or live else {}
+                if o["video"] and (logging or live):
+                    mp4 = out / "video.mp4" if logging and out is not None else None
+                    common["video"] = VideoOptions(
+                        rate_hz=o["video_rate_hz"], width=o["video_width"],
+                        height=o["video_height"], mp4=None if mp4 is None else str(mp4),
+                    )  # fmt: skip
+                    if mp4 is not None:
+                        files.append(mp4)
                 if logging and out is not None:
                     mcap_path = out / "run.mcap"
                     log_args: dict[str, Any] = {
@@ -270,4 +281,5 @@ def _recording_options(scn: Scenario, parts: Parts) -> dict[str, Any]:
         "scene_rate_hz": scn.output["scene_rate_hz"],
         "d": scn.robot.d,
         "reference_path": parts.reference.path(scn.sim.duration),
+        "tau_max": scn.controller.torque.tau_max,
     }

@@ -85,7 +85,8 @@ SIGNALS: tuple[SignalSpec, ...] = (
     SignalSpec("v_star", VELOCITY, "m/s, rad/s", "velocity command of eq. 9", STEP),
     SignalSpec("v_star_dot", VELOCITY, "m/s^2, rad/s^2", "time derivative of v*", STEP),
     SignalSpec("d_hat", (), "m", "estimate of d (eq. 10)", STEP),
-    SignalSpec("s", VELOCITY, "m/s, rad/s", "sliding surface of eq. 12", STEP),
+    SignalSpec("s", VELOCITY, "m/s^2, rad/s^2", "sliding surface of eq. 12 (an acceleration: "
+               "e_v' + 2 Lambda e_v + Lambda^2 int e_v)", STEP),
     SignalSpec("tau", WHEELS, "N m", "wheel torques applied, after saturation", STEP),
     SignalSpec("tau_eq", WHEELS, "N m", "equivalent-control part (eq. 15)", STEP),
     SignalSpec("tau_fb", WHEELS, "N m", "feedback, K s (eq. 21) or switching (eq. 18)", STEP),

@@ -88,6 +88,22 @@ def check_live_address(host: str, port: int) -> None:
             ) from None
 
 
+def check_camera(scn: Any) -> None:
+    """Refuse ``output.video`` where the run cannot be filmed (no OpenGL, no encoder, a
+    frame beyond the model's buffer), in one line, before the run starts."""
+    import mujoco
+
+    from wmr_mujoco import model as model_mod
+    from wmr_mujoco.recording import VideoError, VideoOptions, check_video
+
+    o = scn.output
+    options = VideoOptions(o["video_rate_hz"], o["video_width"], o["video_height"])
+    try:
+        check_video(mujoco.MjModel.from_xml_string(model_mod.to_xml(scn.robot)), options)
+    except VideoError as exc:
+        raise UserError(str(exc)) from None
+
+
 def disk_full_line(out: Path) -> str:
     """The one line for a run stopped by a full disk: what is kept and how to read it."""
     kept = [p.name for p in (out / "run.mcap", out / "summary.json") if p.exists()]
@@ -119,11 +135,14 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     from wmr_mujoco import config, outputs, runner
     from wmr_mujoco.analysis.figures import plot_run
 
-    scn = config.load(args.scenario, args.sets, limits=limits_of(args))
+    sets = [*args.sets, "output.video=true"] if args.video else args.sets
+    scn = config.load(args.scenario, sets, limits=limits_of(args))
     plant = args.plant or scn.plant
     _, _, text = config.read_table(args.scenario)
     if args.live:
         check_live_address(scn.output["live_host"], scn.output["live_port"])
+    if scn.output["video"]:
+        check_camera(scn)
     if args.out:
         lock = outputs.open_run_dir(args.out, force=args.force)
     else:
@@ -230,7 +249,7 @@ def cmd_layout(args: argparse.Namespace) -> int:
     from wmr_mujoco.recording import write_layout
 
     output = outputs.prepare_file(args.output)
-    write_layout(output)
+    write_layout(output, kind=args.kind)
     print(f"wrote {output}")
     return EXIT_OK
 

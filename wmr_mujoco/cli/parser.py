@@ -42,6 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default: a new folder under runs/)")
     p.add_argument("--plant", choices=("mujoco", "analytic"), help="override sim.plant")
     p.add_argument("--live", action="store_true", help="stream to Foxglove over WebSocket")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="film the run into the log (/camera) and video.mp4 (sets output.video)",
+    )
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     p.add_argument("--force", action="store_true", help="allow writing into a non-empty --out")
     p.add_argument(
@@ -165,6 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("layout", help="write the Foxglove layout file")
     p.add_argument("-o", "--output", required=True, help="FILE.json")
+    p.add_argument(
+        "--kind",
+        choices=("paper", "realism"),
+        default="paper",
+        help="paper: the paper's questions (default); realism: slip, attitude, payload, motors",
+    )
 
     p = sub.add_parser("model", help="write the robot's MJCF")
     _add_set(p)

@@ -323,6 +323,19 @@ def solimp(key: str, v: Any) -> list[float]:
     return out
 
 
+def _even(lo: int, hi: int) -> Callable[[str, Any], int]:
+    """An even integer in ``[lo, hi]`` (a video frame's side: H.264 halves it)."""
+    within = integer(lo, hi=hi)
+
+    def check(key: str, v: Any) -> int:
+        value = within(key, v)
+        if value % 2:
+            raise ScenarioError(f"{key}: expected an even number of pixels, got {value}")
+        return value
+
+    return check
+
+
 _POS = number(0.0, lo_open=True)
 _NONNEG = number(0.0)
 # A message period must fit a log's nanosecond clock and a step must not flood it.
@@ -714,6 +727,20 @@ SCHEMA: Schema = {
             "port of the live Foxglove WebSocket server, 0 (any free port) to 65535",
             integer(0, hi=65535),
         ),
+        "live_rate_hz": Field(
+            50.0,
+            "rate of the per-step channels and time broadcasts of the live view (Hz of "
+            "simulated time; the log keeps every step), 0.01 to 10000",
+            _RATE,
+        ),
+        "video": Field(
+            False, "render the robot's world into the log (/camera) and video.mp4", boolean
+        ),
+        "video_rate_hz": Field(
+            10.0, "frames per second of simulated time, 0.1 to 60", number(0.1, hi=60.0)
+        ),
+        "video_width": Field(640, "frame width (px), even, 16 to 1280", _even(16, 1280)),
+        "video_height": Field(360, "frame height (px), even, 16 to 720", _even(16, 720)),
     },
 }
 

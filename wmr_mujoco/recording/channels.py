@@ -44,6 +44,7 @@ __all__ = [
     "channel_for",
     "decode",
     "encode",
+    "encode_channel",
     "stamps_ns",
 ]
 
@@ -72,11 +73,15 @@ class ChannelSpec:
         topic: e.g. ``/wmr/step``.
         signals: the signals it carries, in table order.
         column_tuple: their columns in a row, in message order.
+        arrays: the signals written as fixed-size arrays (``float64[2] xy_x``, read in
+            Foxglove as ``xy_x[:]``, one value per component) instead of nested messages;
+            the bytes are the same.
     """
 
     topic: str
     signals: tuple[SignalSpec, ...]
     column_tuple: tuple[int, ...]
+    arrays: tuple[str, ...] = ()
 
     @property
     def schema_name(self) -> str:
@@ -91,7 +96,14 @@ class ChannelSpec:
     @property
     def fields(self) -> tuple[str, ...]:
         """Dotted field paths of the numbers, in message order (``tau.right``, ``d_hat``)."""
-        return tuple(f for s in self.signals for f in s.fields)
+        return tuple(
+            f
+            for s in self.signals
+            for f in (
+                tuple(f"{s.name}[{i}]" for i in range(s.width)) if s.name in self.arrays
+                else s.fields
+            )
+        )  # fmt: skip
 
     @cached_property
     def dtype(self) -> np.dtype[np.void]:
@@ -120,7 +132,9 @@ class ChannelSpec:
         ]
         nested: dict[str, tuple[str, ...]] = {}
         for s in self.signals:
-            if s.components:
+            if s.name in self.arrays:
+                lines.append(f"float64[{s.width}] {s.name}  # {s.doc} ({s.unit})")
+            elif s.components:
                 name = _type_name(s.components)
                 nested.setdefault(name, s.components)
                 lines.append(f"{PACKAGE}/{name} {s.name}  # {s.doc} ({s.unit})")
@@ -185,17 +199,19 @@ def stamps_ns(t: Array) -> NDArray[np.int64]:
 def encode(rows: Array, stamps: NDArray[np.int64]) -> list[bytes]:
     """Encode a block of rows, shape ``(k, WIDTH)``: per channel of :data:`CHANNELS`, the
     ``k`` messages concatenated (message ``i`` is ``data[i * size:(i + 1) * size]``)."""
-    k = len(rows)
+    return [encode_channel(ch, rows[:, ch.columns], stamps) for ch in CHANNELS]
+
+
+def encode_channel(channel: ChannelSpec, values: Array, stamps: NDArray[np.int64]) -> bytes:
+    """The ``k`` messages of ``channel`` concatenated, from its numbers ``(k, len(columns))``
+    in message order and their stamps ``(k,)`` (ns)."""
     sec, nsec = np.divmod(stamps, NS)
-    out = []
-    for ch in CHANNELS:
-        msgs = np.empty(k, dtype=ch.dtype)
-        msgs["cdr"] = np.void(CDR_LE)
-        msgs["sec"] = sec
-        msgs["nsec"] = nsec
-        msgs["values"] = rows[:, ch.columns]
-        out.append(msgs.tobytes())
-    return out
+    msgs = np.empty(len(values), dtype=channel.dtype)
+    msgs["cdr"] = np.void(CDR_LE)
+    msgs["sec"] = sec
+    msgs["nsec"] = nsec
+    msgs["values"] = values
+    return msgs.tobytes()
 
 
 def decode(channel: ChannelSpec, data: bytes, n: int) -> tuple[NDArray[np.int64], Array]:

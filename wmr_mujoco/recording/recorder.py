@@ -6,35 +6,36 @@ private foxglove-sdk context,
 
 - the per-step channels of :mod:`wmr_mujoco.recording.channels` (one message per row and
   topic, CDR), every row;
-- ``/tf`` (``foxglove.FrameTransforms``) at ``display_rate_hz`` and ``/scene``
-  (``foxglove.SceneUpdate``) at ``scene_rate_hz`` of simulated time, from
-  :mod:`wmr_mujoco.recording.scene`.
+- ``/tf`` (``foxglove.FrameTransforms``) and ``/wmr/view`` (:mod:`.views`: what the layout
+  plots beyond the row) at ``display_rate_hz`` and ``/scene`` (``foxglove.SceneUpdate``) at
+  ``scene_rate_hz`` of simulated time, from :mod:`wmr_mujoco.recording.scene`;
+- with ``video``, ``/camera`` (``foxglove.CompressedImage``) at its rate, and an MP4
+  (:mod:`.video`).
 
 Every timestamp is simulation time in nanoseconds from t = 0 (``log_time = publish_time``;
 the ``timestamp`` and ``header.stamp`` fields inside the messages equal it).
 
-:class:`McapRecorder` writes the file in this process; :class:`BackgroundMcapRecorder` sends
-the rows down a pipe to a writer process that runs a :class:`McapRecorder` (the encoding
+:class:`McapRecorder` writes the file in this process; :mod:`.writer`'s
+``BackgroundMcapRecorder`` sends the rows down a pipe to a writer process that runs a
+:class:`McapRecorder` (the encoding
 and the compression then cost the step loop nothing but a copy); :class:`LiveStreamer`
-serves the same channels on a Foxglove WebSocket server, advertising the ``time``
-capability and broadcasting the simulation time, paced to wall-clock time.
+serves the same channels on a Foxglove WebSocket server (:mod:`.live`: the per-step
+channels decimated to the live rate, the simulation time broadcast, paced to wall-clock
+time).
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import platform
-import signal
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,22 +46,24 @@ from wmr_mujoco.recording.channels import (
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
     encode,
+    encode_channel,
     stamps_ns,
 )
+from wmr_mujoco.recording.live import LiveOptions, LiveServer
 from wmr_mujoco.recording.mcapfile import McapFile
 from wmr_mujoco.recording.scene import RobotGeometry, Scene, compile_model
+from wmr_mujoco.recording.video import VIDEO_TOPIC, VideoOptions, VideoRecorder
+from wmr_mujoco.recording.views import VIEW, view_values
 from wmr_mujoco.signals import SIGNALS, WIDTH, RecorderError
 
 __all__ = [
     "FORMAT",
     "SCENE_TOPIC",
     "TF_TOPIC",
-    "BackgroundMcapRecorder",
     "LiveOptions",
     "LiveStreamer",
     "LogWriterError",
     "McapRecorder",
-    "start_writer_process",
 ]
 
 FORMAT = "wmr-mcap/2"
@@ -74,44 +77,6 @@ class LogWriterError(RecorderError):
     """The log writer process ended before the log was closed (the message says how)."""
 
 
-@dataclass(frozen=True)
-class LiveOptions:
-    """Options of the Foxglove WebSocket server of a live run.
-
-    Attributes:
-        host: interface to bind.
-        port: TCP port; 0 picks a free one (read it back from ``.port``).
-        speed: pacing, simulated seconds per wall-clock second (1.0 = real time); ``None``
-            streams as fast as the simulation runs.
-        name: server name shown in Foxglove.
-    """
-
-    host: str = "127.0.0.1"
-    port: int = 8765
-    speed: float | None = 1.0
-    name: str = "wmr-mujoco"
-
-
-def _widen_pipe(stream: Any) -> None:
-    """Grow a pipe's kernel buffer to the system's maximum (Linux), else leave it.
-
-    With the default 64 KiB only a few hundred rows fit, and the writer process and this
-    one take turns instead of working side by side.
-    """
-    fcntl_mod: Any
-    try:
-        import fcntl as fcntl_mod
-    except ImportError:  # not POSIX
-        return
-    setpipe = getattr(fcntl_mod, "F_SETPIPE_SZ", 1031)  # Linux's value
-    try:
-        with open("/proc/sys/fs/pipe-max-size") as f:
-            size = int(f.read())
-        fcntl_mod.fcntl(stream.fileno(), setpipe, min(size, 1 << 20))
-    except (OSError, ValueError):
-        pass
-
-
 def _check_rows(rows: NDArray[np.float64]) -> NDArray[np.float64]:
     rows = np.asarray(rows, dtype=np.float64)
     if rows.ndim != 2 or rows.shape[1] != WIDTH:
@@ -123,13 +88,28 @@ def _geometry(model: Any, model_xml: str, d: float | None) -> RobotGeometry:
     return RobotGeometry.from_model(model if model is not None else compile_model(model_xml), d=d)
 
 
+def _visual_schemas(video: bool) -> dict[str, Any]:
+    """The protobuf schemas of the channels whose messages come encoded, by topic."""
+    from foxglove import Schema
+    from foxglove.messages import CompressedImage, FrameTransforms, SceneUpdate
+
+    classes: dict[str, Any] = {TF_TOPIC: FrameTransforms, SCENE_TOPIC: SceneUpdate}
+    if video:
+        classes[VIDEO_TOPIC] = CompressedImage
+    out = {}
+    for topic, cls in classes.items():
+        schema = cls.get_schema()
+        out[topic] = Schema(name=schema.name, encoding="protobuf", data=bytes(schema.data))
+    return out
+
+
 class _Publisher:
-    """Shared machinery: the scene, the encoding of a block, the sinks.
+    """Shared machinery: the scene, the camera, the encoding of a block, the sinks.
 
     A block of rows is encoded once (:func:`~wmr_mujoco.recording.channels.encode`); the
     file sink (:meth:`_write_block`, :meth:`_write_visual`: :class:`McapRecorder`) takes it
-    whole, the live sink (a Foxglove WebSocket server on a private foxglove-sdk context)
-    step by step, after broadcasting the step's time, paced to wall-clock time.
+    whole, the live sink (:class:`~wmr_mujoco.recording.live.LiveServer`) the steps due at
+    its rate, each after its time is broadcast, paced to wall-clock time.
     """
 
     def __init__(
@@ -141,6 +121,10 @@ class _Publisher:
         reference_path: ArrayLike | None,
         max_path_points: int,
         live: LiveOptions | None,
+        tau_max: float = 0.0,
+        video: VideoOptions | None = None,
+        model: Any = None,
+        model_xml: str = "",
     ) -> None:
         for name, rate in (("display_rate_hz", display_rate_hz), ("scene_rate_hz", scene_rate_hz)):
             if not (math.isfinite(rate) and rate > 0):
@@ -148,6 +132,7 @@ class _Publisher:
         self.geometry = geometry
         self._closed = False
         self._rows = 0
+        self._tau_max = float(tau_max)
         self._scene = Scene(
             geometry, reference_path=reference_path, max_path_points=max_path_points
         )
@@ -155,39 +140,23 @@ class _Publisher:
         self._scene_period = max(1, round(_NS / scene_rate_hz))
         self._next_tf = -1
         self._next_scene = -1
-        self._live = live
-        self._server: Any = None
-        self._wall0 = 0.0
-        self._sim0: int | None = None
+        self._next_frame = -1 if video is not None else 2**63 - 1
+        self._camera: VideoRecorder | None = None
+        self._server: LiveServer | None = None
+        if video is not None:
+            self._camera = VideoRecorder(
+                model if model is not None else compile_model(model_xml), geometry, video,
+                reference_path=reference_path,
+            )  # fmt: skip
+            self._frame_period = self._camera.period_ns
         if live is not None:
-            self._start_server(live)
-
-    def _start_server(self, live: LiveOptions) -> None:
-        import foxglove
-        from foxglove import Capability, Schema
-        from foxglove.messages import FrameTransforms, SceneUpdate
-
-        # Kept on self: channels and server only live as long as their context.
-        self._live_context = context = foxglove.Context()
-        self._live_logs = []
-        for ch in CHANNELS:
-            schema = Schema(name=ch.schema_name, encoding=SCHEMA_ENCODING, data=ch.schema.encode())
-            channel = foxglove.Channel(ch.topic, schema=schema, message_encoding=MESSAGE_ENCODING,
-                                       context=context)  # fmt: skip
-            self._live_logs.append((channel.base.log, ch.message_size))
-        self._live_visual = {}
-        for topic, cls in ((TF_TOPIC, FrameTransforms), (SCENE_TOPIC, SceneUpdate)):
-            schema = cls.get_schema()  # the messages come encoded from the scene
-            channel = foxglove.Channel(topic, schema=Schema(name=schema.name, encoding="protobuf",
-                                       data=bytes(schema.data)), message_encoding="protobuf",
-                                       context=context)  # fmt: skip
-            self._live_visual[topic] = channel.base.log
-        # The time capability: Foxglove's clock is the simulation time we broadcast, not the
-        # arrival time of the messages.
-        self._server = foxglove.start_server(
-            name=live.name, host=live.host, port=live.port, context=context,
-            capabilities=[Capability.Time],
-        )  # fmt: skip
+            try:
+                self._server = LiveServer(
+                    live, (*CHANNELS, VIEW), _visual_schemas(video is not None)
+                )
+            except BaseException:
+                self._close_camera()
+                raise
 
     @property
     def rows(self) -> int:
@@ -210,31 +179,33 @@ class _Publisher:
         blocks = encode(rows, stamps)
         self._write_block(stamps, blocks)
         st: list[int] = stamps.tolist()
-        if self._server is None:
-            if st[-1] >= min(self._next_tf, self._next_scene):
+        server = self._server
+        if server is None:
+            if st[-1] >= min(self._next_tf, self._next_scene, self._next_frame):
                 for i, t_ns in enumerate(st):
-                    if t_ns >= self._next_tf or t_ns >= self._next_scene:
+                    if t_ns >= self._next_tf or t_ns >= self._next_scene or (
+                            t_ns >= self._next_frame):  # fmt: skip
                         self._visuals(rows[i], t_ns)
         else:
-            # Live: step by step, the simulation time first, so Foxglove's clock moves with
-            # the messages, paced to wall-clock time.
-            paced = self._live is not None and self._live.speed is not None
-            logs = [(log, size, data) for (log, size), data in zip(self._live_logs, blocks,
-                                                                   strict=True)]  # fmt: skip
+            # Live: the steps due at the live rate, each after its time, so Foxglove's clock
+            # moves with the messages; the visuals at their own rates.
+            logs = [(server.logs[ch.topic], ch.message_size, data)
+                    for ch, data in zip(CHANNELS, blocks, strict=True)]  # fmt: skip
             for i, t_ns in enumerate(st):
-                self._server.broadcast_time(t_ns)
-                for log, size, data in logs:
-                    log(data[i * size : (i + 1) * size], t_ns)
+                if server.due(t_ns):
+                    for log, size, data in logs:
+                        log(data[i * size : (i + 1) * size], t_ns)
+                    view = view_values(rows[i : i + 1], self._tau_max)
+                    server.logs[VIEW.topic](encode_channel(VIEW, view, stamps[i : i + 1]), t_ns)
                 self._visuals(rows[i], t_ns)
-                if paced:
-                    self._pace(t_ns)
         self._rows += len(rows)
 
     def _write_block(self, stamps: NDArray[np.int64], blocks: list[bytes]) -> None:
         """The file sink's part of a block (none without a file)."""
 
     def _write_visual(self, topic: str, data: bytes, t_ns: int) -> None:
-        """The file sink's part of a /tf or /scene message (none without a file)."""
+        """The file sink's part of a /tf, /wmr/view, /scene or /camera message (none
+        without a file)."""
 
     def _visuals(self, row: NDArray[np.float64], t_ns: int) -> None:
         messages = []
@@ -243,24 +214,26 @@ class _Publisher:
             tf = self._scene.tf(row, t_ns)
             if tf is not None:
                 messages.append((TF_TOPIC, tf))
+            view = view_values(row.reshape(1, -1), self._tau_max)
+            stamp = np.array([t_ns], np.int64)
+            self._write_visual(VIEW.topic, encode_channel(VIEW, view, stamp), t_ns)
         if t_ns >= self._next_scene:
             self._next_scene = (t_ns // self._scene_period + 1) * self._scene_period
             messages.append((SCENE_TOPIC, self._scene.scene(t_ns)))
+        if t_ns >= self._next_frame and self._camera is not None:
+            self._next_frame = (t_ns // self._frame_period + 1) * self._frame_period
+            frame = self._camera.frame(row, t_ns)
+            if frame is not None:
+                messages.append((VIDEO_TOPIC, frame))
         for topic, data in messages:
             self._write_visual(topic, data, t_ns)
             if self._server is not None:
-                self._live_visual[topic](data, t_ns)
+                self._server.logs[topic](data, t_ns)
 
-    def _pace(self, t_ns: int) -> None:
-        assert self._live is not None and self._live.speed is not None
-        now = time.perf_counter()
-        if self._sim0 is None:
-            self._sim0, self._wall0 = t_ns, now
-            return
-        # Pace so that simulated time tracks wall time; never try to catch up.
-        ahead = self._wall0 + (t_ns - self._sim0) / _NS / self._live.speed - now
-        if ahead > 0.002:
-            time.sleep(ahead)
+    def _close_camera(self) -> None:
+        if self._camera is not None:
+            camera, self._camera = self._camera, None
+            camera.close()
 
     # The step loop of the plain Python path hands rows one at a time.
     def record_row(self, row: NDArray[np.float64]) -> None:
@@ -270,12 +243,12 @@ class _Publisher:
     @property
     def port(self) -> int | None:
         """TCP port of the live WebSocket server, or None without one."""
-        return None if self._server is None else int(self._server.port)
+        return None if self._server is None else self._server.port
 
     def _stop_server(self) -> None:
         if self._server is not None:
-            self._server.stop()
-            self._server = None
+            server, self._server = self._server, None
+            server.stop()
 
     def close(self) -> None:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -382,10 +355,13 @@ class McapRecorder(_Publisher):
         chunk_size: target uncompressed chunk size (bytes).
         flush_interval_s: wall-clock seconds between forced chunk flushes.
         live: also serve the same channels on a Foxglove WebSocket server, paced.
+        tau_max: the controller's torque saturation (N m, 0: none), drawn from ``/wmr/view``.
+        video: film the run (``/camera`` and an MP4, :mod:`.video`).
 
     Raises:
         FileExistsError: ``path`` exists and ``overwrite`` is false.
         ValueError: bad rates, or a model without ``chassis`` / ``Pc``.
+        VideoError: ``video`` asked for where there is no OpenGL or encoder.
     """
 
     def __init__(
@@ -406,9 +382,9 @@ class McapRecorder(_Publisher):
         chunk_size: int = 1024 * 1024,
         flush_interval_s: float = 1.0,
         live: LiveOptions | None = None,
+        tau_max: float = 0.0,
+        video: VideoOptions | None = None,
     ) -> None:
-        from foxglove.messages import FrameTransforms, SceneUpdate
-
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise FileExistsError(f"refusing to overwrite existing log {str(self.path)!r}")
@@ -420,20 +396,25 @@ class McapRecorder(_Publisher):
             reference_path=reference_path,
             max_path_points=max_path_points,
             live=live,
+            tau_max=tau_max,
+            video=video,
+            model=model,
+            model_xml=model_xml,
         )
         try:
             self._file = McapFile(self.path, chunk_size=chunk_size, overwrite=overwrite)
         except BaseException:
             self._stop_server()
+            self._close_camera()
             raise
         f = self._file
         self._ids = []
         for ch in CHANNELS:
             sid = f.add_schema(ch.schema_name, SCHEMA_ENCODING, ch.schema.encode())
             self._ids.append(f.add_channel(ch.topic, MESSAGE_ENCODING, sid))
-        self._visual_ids = {}
-        for topic, cls in ((TF_TOPIC, FrameTransforms), (SCENE_TOPIC, SceneUpdate)):
-            schema = cls.get_schema()
+        sid = f.add_schema(VIEW.schema_name, SCHEMA_ENCODING, VIEW.schema.encode())
+        self._visual_ids = {VIEW.topic: f.add_channel(VIEW.topic, MESSAGE_ENCODING, sid)}
+        for topic, schema in _visual_schemas(video is not None).items():
             sid = f.add_schema(schema.name, schema.encoding, bytes(schema.data))
             self._visual_ids[topic] = f.add_channel(topic, "protobuf", sid)
         g = self.geometry
@@ -447,6 +428,11 @@ class McapRecorder(_Publisher):
             "signals": signal_table(),
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
+        if video is not None:
+            records["wmr.recording"]["video"] = json.dumps(
+                {"topic": VIDEO_TOPIC, "rate_hz": video.rate_hz, "width": video.width,
+                 "height": video.height, "format": "jpeg"}
+            )  # fmt: skip
         for name, rec in records.items():
             f.add_metadata(name, rec)
         files = dict(attachments or {})
@@ -489,6 +475,7 @@ class McapRecorder(_Publisher):
                 self._file.close()
             finally:
                 self._stop_server()
+                self._close_camera()
 
     def __enter__(self) -> McapRecorder:
         return self
@@ -514,6 +501,8 @@ class LiveStreamer(_Publisher):
         d: float | None = None,
         reference_path: ArrayLike | None = None,
         max_path_points: int = 1000,
+        tau_max: float = 0.0,
+        video: VideoOptions | None = None,
     ) -> None:
         super().__init__(
             geometry=_geometry(model, model_xml, d),
@@ -522,6 +511,10 @@ class LiveStreamer(_Publisher):
             reference_path=reference_path,
             max_path_points=max_path_points,
             live=live or LiveOptions(),
+            tau_max=tau_max,
+            video=video,
+            model=model,
+            model_xml=model_xml,
         )
 
     def close(self) -> None:
@@ -529,255 +522,7 @@ class LiveStreamer(_Publisher):
         if not self._closed:
             self._closed = True
             self._stop_server()
+            self._close_camera()
 
     def __enter__(self) -> LiveStreamer:
         return self
-
-
-# --------------------------------------------------------------------------------------
-# The writer process
-# --------------------------------------------------------------------------------------
-
-
-def start_writer_process() -> Any:
-    """Start a log writer process (``python -m wmr_mujoco._mcap_writer``) for a
-    :class:`BackgroundMcapRecorder` to adopt (``process=``).
-
-    Its interpreter start and imports take a few tenths of a second; started before the
-    run's model and reference are built, they happen meanwhile on the other core.
-    """
-    import subprocess
-    import sys
-
-    return subprocess.Popen(
-        [sys.executable, "-m", "wmr_mujoco._mcap_writer"],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-    )
-
-
-def end_writer(process: Any, *, at_once: bool = False) -> None:
-    """End a writer process that was never given a log (it exits at end of input; killed
-    ``at_once`` rather than waited for while it may still be importing)."""
-    if at_once:
-        process.kill()
-    with contextlib.suppress(OSError):
-        process.stdin.close()
-    try:
-        process.wait(10)
-    except Exception:
-        process.kill()
-        process.wait()
-    with contextlib.suppress(OSError):
-        process.stdout.close()
-
-
-class BackgroundMcapRecorder:
-    """A :class:`McapRecorder` running in a writer process: the step loop only copies rows.
-
-    Publishing six channels a step through foxglove-sdk costs about one ``mj_step`` per
-    control step (measured by ``scripts/bench.py``); here the simulation process sends each
-    block of rows down a pipe to a separate Python process (``python -m
-    wmr_mujoco._mcap_writer``, on another core), which runs a :class:`McapRecorder` built
-    from the same arguments. The file is the same. A plain subprocess, not
-    ``multiprocessing``: user scripts need no ``if __name__ == "__main__"`` guard and
-    nothing is forked.
-
-    The writer ignores SIGINT, SIGTERM and SIGHUP (a terminal's Ctrl-C reaches the whole
-    process group): the simulation process decides when the log ends and :meth:`close`
-    flushes every row it was given, so an interrupted run's log holds exactly the recorded
-    steps (:attr:`rows`). If the simulation process dies, the writer sees the pipe close
-    and finalises the file with what it received. If the writer dies, the next
-    :meth:`record_rows` or :meth:`close` raises :class:`LogWriterError`.
-
-    Args:
-        path: the ``.mcap`` file to create.
-        model: the compiled ``mujoco.MjModel`` (its geometry is read here and sent along).
-        process: a writer started by :func:`start_writer_process` to adopt.
-        **kwargs: the other keyword arguments of :class:`McapRecorder` (not ``live``).
-
-    Raises:
-        FileExistsError, ValueError: as :class:`McapRecorder`, before anything is written.
-    """
-
-    def __init__(
-        self,
-        path: str | os.PathLike[str],
-        *,
-        model: Any = None,
-        process: Any = None,
-        **kwargs: Any,
-    ):
-        import pickle
-
-        if kwargs.get("live") is not None:
-            raise ValueError("BackgroundMcapRecorder does not stream live; use McapRecorder")
-        self.path = Path(path)
-        try:
-            if self.path.exists() and not kwargs.get("overwrite", False):
-                raise FileExistsError(f"refusing to overwrite existing log {str(self.path)!r}")
-            if "geometry" not in kwargs:
-                kwargs["geometry"] = _geometry(model, kwargs["model_xml"], kwargs.get("d"))
-        except BaseException:
-            if process is not None:
-                end_writer(process)
-            raise
-        self._proc = process if process is not None else start_writer_process()
-        assert self._proc.stdin is not None and self._proc.stdout is not None
-        self._in, self._out = self._proc.stdin, self._proc.stdout
-        _widen_pipe(self._in)
-        self._closed = False
-        self._sent = 0
-        self.messages_written: int | None = None
-        try:
-            self._send(pickle.dumps((str(self.path), kwargs)))
-            status = self._receive("start")
-            if status["status"] == "error":
-                raise _rebuild_error(status)
-        except BaseException:
-            self._end_process()
-            raise
-
-    @property
-    def rows(self) -> int:
-        """Rows accepted so far: exactly the steps the log will hold."""
-        return self._sent
-
-    def _send(self, data: bytes) -> None:
-        try:
-            self._in.write(len(data).to_bytes(8, "little"))
-            self._in.write(data)
-            self._in.flush()
-        except (BrokenPipeError, ValueError) as exc:
-            raise LogWriterError(
-                f"the log writer process ended ({self._writer_said()}); {self._sent} rows "
-                f"went to {self.path}, which `wmr recover` can index"
-            ) from exc
-
-    def _writer_said(self) -> str:
-        """Why the writer ended: its last status line (a full disk, say), or its exit code."""
-        try:
-            code = self._proc.wait(10)
-            line = self._out.readline()
-            status = json.loads(line) if line else {}
-        except Exception:  # the writer's last words are a courtesy; the error stands anyway
-            return f"exit code {self._proc.poll()}"
-        if status.get("status") == "error":
-            return f"{status.get('kind')}: {status.get('message')}"
-        return f"exit code {code}"
-
-    def _receive(self, what: str) -> dict[str, Any]:
-        line = self._out.readline()
-        if not line:
-            code = self._proc.wait(30)
-            raise LogWriterError(f"the log writer process ended during {what}, exit code {code}")
-        return dict(json.loads(line))
-
-    def record_rows(self, rows: NDArray[np.float64]) -> None:
-        """Record consecutive control steps, shape ``(k, WIDTH)``."""
-        if self._closed:
-            raise RuntimeError("record_rows() on a closed recorder")
-        rows = np.ascontiguousarray(_check_rows(rows))
-        if not len(rows):
-            return
-        # A signal in the middle of a write would leave half a frame in the pipe and the
-        # rows counted twice: the block goes whole or not at all.
-        with deferred_interrupts():
-            self._send(rows.tobytes())
-            self._sent += len(rows)
-
-    def record_row(self, row: NDArray[np.float64]) -> None:
-        """Record one control step given as its row (the plain step loop's path)."""
-        self.record_rows(np.asarray(row, dtype=np.float64).reshape(1, -1))
-
-    def close(self) -> None:
-        """Let the writer finalise the file and wait for it; idempotent."""
-        if self._closed:
-            return
-        self._closed = True
-        with deferred_interrupts():
-            try:
-                self._send(b"")  # end of log
-                status = self._receive("close")
-                if status["status"] == "error":
-                    raise _rebuild_error(status)
-                self.messages_written = int(status["rows"])
-            finally:
-                self._end_process()
-
-    def _end_process(self) -> None:
-        for stream in (self._in, self._out):
-            with contextlib.suppress(OSError):
-                stream.close()
-        try:
-            self._proc.wait(60)
-        except Exception:
-            self._proc.kill()
-            self._proc.wait()
-            raise
-
-    def __enter__(self) -> BackgroundMcapRecorder:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-_REBUILDABLE: dict[str, type[Exception]] = {
-    "FileExistsError": FileExistsError,
-    "ValueError": ValueError,
-    "OSError": OSError,
-}
-
-
-def _rebuild_error(status: Mapping[str, Any]) -> Exception:
-    return _REBUILDABLE.get(status["kind"], LogWriterError)(status["message"])
-
-
-def background_writer_main(stdin: IO[bytes], stdout: IO[bytes]) -> int:
-    """Body of the writer process of :class:`BackgroundMcapRecorder`.
-
-    Protocol on stdin: frames of an 8-byte little-endian length and that many bytes; the
-    first frame is the pickled ``(path, McapRecorder kwargs)``, then blocks of rows
-    (float64, ``WIDTH`` per row), then an empty frame. Status lines (JSON) go to stdout.
-    """
-    import pickle
-
-    # Signals meant for the run (a terminal's Ctrl-C or hang-up reaches the whole process
-    # group, a service manager's SIGTERM too): the simulating process ends the log, and if
-    # it dies the pipe closes and the file is finalised below.
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, signal.SIG_IGN)
-
-    def frame() -> bytes | None:
-        head = stdin.read(8)
-        if len(head) < 8:
-            return None  # the simulation process is gone
-        n = int.from_bytes(head, "little")
-        data = stdin.read(n)
-        return data if len(data) == n else None
-
-    def say(**status: Any) -> None:
-        with contextlib.suppress(OSError):
-            stdout.write(json.dumps(status).encode() + b"\n")
-            stdout.flush()
-
-    first = frame()
-    if first is None:
-        return 1
-    path, kwargs = pickle.loads(first)
-    try:
-        rec = McapRecorder(path, **kwargs)
-    except Exception as exc:
-        say(status="error", kind=type(exc).__name__, message=str(exc))
-        return 1
-    say(status="ready")
-    try:
-        with rec:
-            while (data := frame()) is not None and data:
-                rec.record_rows(np.frombuffer(data, dtype=np.float64).reshape(-1, WIDTH))
-    except Exception as exc:
-        say(status="error", kind=type(exc).__name__, message=str(exc))
-        return 1
-    say(status="done", rows=rec.rows)
-    return 0

@@ -10,16 +10,19 @@ Frames (``/tf``, ``foxglove.FrameTransforms``):
   ``wheel_<side>`` turns with the logged ``wheel_angle.<side>``; the others keep their
   model pose (their joints are not logged);
 - ``base_link -> Pc``: the centre of mass, the tracked point;
-- ``world -> reference``: the reference pose of Pc, drawn just above the chassis so the
-  chassis never hides it;
-- ``world -> grid``: the robot's position snapped to whole metres: the shipped layout puts
-  its grid there, so the grid follows the robot however far it drives.
+- ``world -> reference``: the reference pose of Pc, drawn :data:`MARKER_GAP_M` above the
+  highest point of the chassis (read from the compiled geoms' boxes), so the chassis never
+  hides it and it never floats far above the robot.
 
 Shapes (``/scene``, ``foxglove.SceneUpdate``): every visible geom (groups 0-2, alpha > 0) of
 those bodies, read from the compiled model (type, size, pose in its body, colour of the geom
-or its material), so every caster and wheel variant takes the same path; the chassis drawn
-semi-transparent; the reference marker; the reference path (thick, scale-invariant, in
-:data:`REFERENCE_RGBA`) and the travelled path of Pc (:data:`TRAVELLED_RGBA`) in ``world``.
+or its material), so every caster and wheel variant takes the same path; the chassis deck
+(the geoms of material ``chassis``) drawn semi-transparent, everything else on it (ball
+casters) opaque; the reference marker; the reference path (thick, scale-invariant, in
+:data:`REFERENCE_RGBA`) and the travelled path of Pc (:data:`TRAVELLED_RGBA`) in ``world``;
+the floor: a grid of :data:`FLOOR_RGBA` lines in ``world`` that covers both paths with a
+margin (:class:`Floor`), grown when the robot leaves it, so a top view at any time shows the
+whole path on it.
 """
 
 from __future__ import annotations
@@ -53,12 +56,21 @@ Rgba = tuple[float, float, float, float]
 REFERENCE_RGBA: Rgba = (1.0, 0.498, 0.055, 1.0)  # matplotlib C1: the same colour in the plots
 TRAVELLED_RGBA: Rgba = (0.839, 0.153, 0.157, 1.0)  # matplotlib C3
 CHASSIS_ALPHA = 0.45
-"""Opacity of the chassis shapes: the reference marker and the paths show through."""
+"""Opacity of the chassis deck: the reference marker and the paths show through."""
+CHASSIS_MATERIAL = "chassis"
+"""The material of the deck geoms that :data:`CHASSIS_ALPHA` applies to."""
+MARKER_GAP_M = 0.05
+"""Height of the reference marker above the highest point of the chassis (m)."""
 REFERENCE_LINE_PX = 5.0
 """Thickness of the drawn reference path in screen pixels (scale-invariant)."""
 TRAVELLED_LINE_PX = 3.0
-GRID_STEP_M = 1.0
-"""The ``grid`` frame follows the robot in steps of this size, so grid lines do not slide."""
+FLOOR_RGBA: Rgba = (0.62, 0.62, 0.62, 0.5)
+"""The floor grid's colour: a neutral grey, unlike the paths' orange and red."""
+FLOOR_MARGIN_M = 2.0
+"""The floor extends this far beyond every point of both paths (m)."""
+FLOOR_MAX_LINES = 60
+"""Most grid lines along each side of the floor: a longer floor takes a coarser step
+(1, 10, 100 m...), so the ``/scene`` message stays small."""
 _IDENTITY: Quat = (1.0, 0.0, 0.0, 0.0)
 _NS = 1_000_000_000
 
@@ -148,6 +160,18 @@ def compile_model(model_xml: str) -> Any:
     return mujoco.MjModel.from_xml_string(model_xml)
 
 
+def _geom_top(model: Any, g: int) -> float:
+    """Height of geom ``g``'s highest point above its body's origin (m): the top of its
+    bounding box (``geom_aabb``, in the geom's frame) turned by the geom's pose."""
+    import mujoco
+
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(model.geom_quat[g], float))
+    rz = mat.reshape(3, 3)[2]  # the body-frame z of each geom axis
+    centre, half = model.geom_aabb[g][:3], model.geom_aabb[g][3:]
+    return float(model.geom_pos[g][2] + rz @ centre + np.abs(rz) @ half)
+
+
 @dataclass(frozen=True)
 class RobotGeometry:
     """What the scene needs of the robot, read from its compiled model.
@@ -232,6 +256,7 @@ class RobotGeometry:
         shapes: list[Shape] = []
         top = 0.0
         default_rgba = (0.5, 0.5, 0.5, 1.0)
+        deck = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, CHASSIS_MATERIAL)
         for g in range(model.ngeom):
             body = int(model.geom_bodyid[g])
             if body not in frame_of or model.geom_group[g] > 2:
@@ -243,7 +268,7 @@ class RobotGeometry:
                 rgba = _quat(model.mat_rgba[mat])
             if rgba[3] <= 0.0:
                 continue
-            if body == chassis:
+            if body == chassis and deck >= 0 and mat == deck:
                 rgba = (rgba[0], rgba[1], rgba[2], rgba[3] * CHASSIS_ALPHA)
             frame = frame_of[body]
             pos, quat, size = _vec(model.geom_pos[g]), _quat(model.geom_quat[g]), model.geom_size[g]
@@ -267,7 +292,7 @@ class RobotGeometry:
             else:
                 continue  # planes, meshes, height fields: not part of this robot's drawing
             if body == chassis:
-                top = max(top, pos[2] + float(model.geom_rbound[g]))
+                top = max(top, _geom_top(model, g))
         base_height = float(model.body_pos[chassis][2])
         return cls(tuple(frames), tuple(shapes), pc, base_height, top, world_shapes(model),
                    payload_shapes(model))  # fmt: skip
@@ -351,6 +376,90 @@ def _add_pieces(e: Any, pieces: tuple[Piece, ...]) -> None:
         _set_color(prim.color, piece.rgba)
 
 
+def base_pose(row: NDArray[np.float64], geometry: RobotGeometry) -> tuple[Vec3, Quat] | None:
+    """Where a row puts ``base_link`` (the chassis frame, origin P0) in ``world``:
+    ``((x0, y0, z), (w, x, y, z))``, or None if the row's pose is not finite.
+
+    P0 is found from the logged Pc, ``P0 = Pc - R(phi) pc_local``; the height, roll and
+    pitch come from ``attitude`` where the row has them (uneven ground), else the model's
+    height on level ground.
+    """
+    x, y, phi = (float(v) for v in row[_POSE])
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(phi)):
+        return None
+    c, s = math.cos(phi), math.sin(phi)
+    px, py, _ = geometry.pc_local
+    x0, y0 = x - (c * px - s * py), y - (s * px + c * py)
+    z, roll, pitch = (float(v) for v in row[_ATTITUDE])
+    if not (math.isfinite(z + roll + pitch) and z > 0.0):
+        z, roll, pitch = geometry.base_height, 0.0, 0.0
+    if roll == 0.0 and pitch == 0.0:
+        q: Quat = (math.cos(0.5 * phi), 0.0, 0.0, math.sin(0.5 * phi))
+    else:
+        tilt = _qmul(_qaxis((0.0, 1.0, 0.0), pitch), _qaxis((1.0, 0.0, 0.0), roll))
+        q = _qmul(_qaxis((0.0, 0.0, 1.0), phi), tilt)
+    return (x0, y0, z), q
+
+
+def payload_pose(row: NDArray[np.float64]) -> tuple[Vec3, Quat] | None:
+    """The payload's centre and orientation (its logged yaw) in ``world``, or None if not
+    finite."""
+    px, py, pz, pyaw = (float(v) for v in row[_PAYLOAD])
+    if not all(map(math.isfinite, (px, py, pz, pyaw))):
+        return None
+    return (px, py, pz), (math.cos(0.5 * pyaw), 0.0, 0.0, math.sin(0.5 * pyaw))
+
+
+class Floor:
+    """The floor grid: whole-step lines over a box that holds every point it was shown
+    (:meth:`cover`) with at least :data:`FLOOR_MARGIN_M` to spare."""
+
+    def __init__(self) -> None:
+        self._extent: tuple[float, float, float, float] | None = None  # of the points (m)
+        self.box: tuple[float, float, float, float] | None = None  # x0, y0, x1, y1 (m)
+
+    def cover(self, x: float, y: float) -> bool:
+        """Grow the box to hold ``(x, y)``; True if the box changed (NaN is ignored)."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return False
+        e = self._extent
+        e = (x, y, x, y) if e is None else (min(e[0], x), min(e[1], y), max(e[2], x), max(e[3], y))
+        self._extent = e
+        m = FLOOR_MARGIN_M
+        box = (math.floor(e[0] - m), math.floor(e[1] - m), math.ceil(e[2] + m),
+               math.ceil(e[3] + m))  # fmt: skip
+        grew = box != self.box
+        self.box = box
+        return grew
+
+    @property
+    def step(self) -> float:
+        """Spacing of the lines (m): 1 m, or the power of ten that keeps them few."""
+        if self.box is None:
+            return 1.0
+        span = max(self.box[2] - self.box[0], self.box[3] - self.box[1])
+        return 10.0 ** max(0, math.ceil(math.log10(span / FLOOR_MAX_LINES)))
+
+    def draw(self, line: Any) -> None:
+        """Write the grid into a ``LINE_LIST`` primitive's points (pairs of ends)."""
+        del line.points[:]
+        if self.box is None:
+            return
+        step = self.step
+        x0, y0 = math.floor(self.box[0] / step) * step, math.floor(self.box[1] / step) * step
+        x1, y1 = math.ceil(self.box[2] / step) * step, math.ceil(self.box[3] / step) * step
+        for i in range(round((x1 - x0) / step) + 1):
+            x = x0 + i * step
+            for yy in (y0, y1):
+                p = line.points.add()
+                p.x, p.y, p.z = x, yy, 0.0
+        for j in range(round((y1 - y0) / step) + 1):
+            y = y0 + j * step
+            for xx in (x0, x1):
+                p = line.points.add()
+                p.x, p.y, p.z = xx, y, 0.0
+
+
 class Scene:
     """Builds the ``/tf`` and ``/scene`` messages of a run from its rows, encoded.
 
@@ -375,6 +484,7 @@ class Scene:
         self.geometry = geometry
         self._reference_fixed = reference_path is not None
         self._last_point: tuple[float, float] | None = None
+        self._floor = Floor()
         self._tf_msg = self._tf_template()
         self._scene_msg = self._scene_template()
         self._reference = _Path(max_path_points, self._reference_line.points, 0.004)
@@ -387,13 +497,16 @@ class Scene:
             step = max(1, math.ceil(len(pts) / self._reference.max_points))
             for x, y in pts[::step, :2]:
                 self._reference.append(float(x), float(y))
+            for x, y in pts[:, :2].min(axis=0), pts[:, :2].max(axis=0):  # before any row
+                self._floor.cover(float(x), float(y))
+            self._floor.draw(self._floor_line)
 
     # -- /tf ---------------------------------------------------------------------------
     def _tf_template(self) -> Any:
         g = self.geometry
         msg = _message_class(FrameTransforms)()
         links = [("world", "base_link"), ("base_link", "Pc"), ("world", "reference"),
-                 ("world", "grid"), *((f.parent, f.name) for f in g.frames)]  # fmt: skip
+                 *((f.parent, f.name) for f in g.frames)]  # fmt: skip
         for parent, child in links:
             t = msg.transforms.add()
             t.parent_frame_id, t.child_frame_id = parent, child
@@ -401,7 +514,7 @@ class Scene:
             _set(t.rotation, w=1.0)
             t.translation.SetInParent()
         _set(msg.transforms[1].translation, x=g.pc_local[0], y=g.pc_local[1], z=g.pc_local[2])
-        for f, t in zip(g.frames, msg.transforms[4:], strict=True):
+        for f, t in zip(g.frames, msg.transforms[3:], strict=True):
             _set(t.translation, x=f.pos[0], y=f.pos[1], z=f.pos[2])
             _set(t.rotation, x=f.quat[1], y=f.quat[2], z=f.quat[3], w=f.quat[0])
         self._tf_payload = None
@@ -416,57 +529,45 @@ class Scene:
         tfs = msg.transforms
         self._tf_stamps = [t.timestamp for t in tfs]
         self._tf_parts = (tfs[0].translation, tfs[0].rotation, tfs[2].translation,
-                          tfs[2].rotation, tfs[3].translation)  # fmt: skip
+                          tfs[2].rotation)  # fmt: skip
         self._tf_wheels = [(f, f.wheel, t.rotation)
-                           for f, t in zip(g.frames, tfs[4 : 4 + len(g.frames)], strict=True)
+                           for f, t in zip(g.frames, tfs[3 : 3 + len(g.frames)], strict=True)
                            if f.wheel is not None]  # fmt: skip
         return msg
 
     def tf(self, row: NDArray[np.float64], t_ns: int) -> bytes | None:
         """The encoded ``FrameTransforms`` of one row, or None if its pose is not finite (a
         frame with NaN breaks Foxglove's transform tree); also extends the travelled path."""
-        x, y, phi = (float(v) for v in row[_POSE])
+        pose = base_pose(row, self.geometry)
         x_r, y_r, phi_r = (float(v) for v in row[_Q_R])
         angles = {c: float(row[i]) for c, i in _WHEEL_ANGLE.items()}
-        if not all(map(math.isfinite, (x, y, phi, x_r, y_r, phi_r, *angles.values()))):
+        if pose is None or not all(map(math.isfinite, (x_r, y_r, phi_r, *angles.values()))):
             return None
+        (x0, y0, z), q = pose
         g = self.geometry
-        c, s = math.cos(phi), math.sin(phi)
-        px, py, _ = g.pc_local
-        # P0 (the base_link origin) from the tracked point Pc: P0 = Pc - R(phi) pc_local.
-        x0, y0 = x - (c * px - s * py), y - (s * px + c * py)
         sec, nsec = divmod(t_ns, _NS)
         for stamp in self._tf_stamps:
             stamp.seconds, stamp.nanos = sec, nsec
-        base_t, base_r, ref_t, ref_r, grid_t = self._tf_parts
-        # The chassis's height, roll and pitch (uneven ground), where the row has them.
-        z, roll, pitch = (float(v) for v in row[_ATTITUDE])
-        if not (math.isfinite(z + roll + pitch) and z > 0.0):
-            z, roll, pitch = g.base_height, 0.0, 0.0
+        base_t, base_r, ref_t, ref_r = self._tf_parts
         base_t.x, base_t.y, base_t.z = x0, y0, z
-        if roll == 0.0 and pitch == 0.0:
-            base_r.z, base_r.w = math.sin(0.5 * phi), math.cos(0.5 * phi)
-        else:
-            tilt = _qmul(_qaxis((0.0, 1.0, 0.0), pitch), _qaxis((1.0, 0.0, 0.0), roll))
-            q = _qmul(_qaxis((0.0, 0.0, 1.0), phi), tilt)
-            base_r.x, base_r.y, base_r.z, base_r.w = q[1], q[2], q[3], q[0]
-        ref_t.x, ref_t.y, ref_t.z = x_r, y_r, z + g.top_height + 0.05
+        base_r.w, base_r.x, base_r.y, base_r.z = q
+        ref_t.x, ref_t.y, ref_t.z = x_r, y_r, z + g.top_height + MARKER_GAP_M
         ref_r.z, ref_r.w = math.sin(0.5 * phi_r), math.cos(0.5 * phi_r)
-        step = GRID_STEP_M
-        grid_t.x, grid_t.y = round(x0 / step) * step, round(y0 / step) * step
         for f, wheel, rotation in self._tf_wheels:
             q = _qmul(f.quat, _qaxis(f.axis, angles[wheel]))
             rotation.x, rotation.y, rotation.z, rotation.w = q[1], q[2], q[3], q[0]
         if self._tf_payload is not None:
-            px, py, pz, pyaw = (float(v) for v in row[_PAYLOAD])
-            if all(map(math.isfinite, (px, py, pz, pyaw))):
+            payload = payload_pose(row)
+            if payload is not None:
                 p_t, p_r = self._tf_payload
-                p_t.x, p_t.y, p_t.z = px, py, pz
-                p_r.z, p_r.w = math.sin(0.5 * pyaw), math.cos(0.5 * pyaw)
+                (p_t.x, p_t.y, p_t.z), (p_r.w, p_r.x, p_r.y, p_r.z) = payload
+        x, y = float(row[_POSE][0]), float(row[_POSE][1])
         self._travelled.append(x, y)
         if not self._reference_fixed:
             self._reference.append(x_r, y_r)
         self._last_point = (x, y)
+        if self._floor.cover(x, y) | self._floor.cover(x_r, y_r):
+            self._floor.draw(self._floor_line)
         return bytes(self._tf_msg.SerializeToString())
 
     # -- /scene ------------------------------------------------------------------------
@@ -509,6 +610,12 @@ class Scene:
         _set_pose(ball.pose, (0.0, 0.0, 0.0), _IDENTITY)
         _set(ball.size, x=0.1, y=0.1, z=0.1)
         _set_color(ball.color, REFERENCE_RGBA)
+        floor = entity("world", "world/floor", locked=False).lines.add()
+        floor.type = 2  # LINE_LIST: each pair of points is one grid line
+        _set_pose(floor.pose, (0.0, 0.0, 0.0), _IDENTITY)
+        floor.thickness, floor.scale_invariant = 1.0, True
+        _set_color(floor.color, FLOOR_RGBA)
+        self._floor_line = floor
         for eid, rgba, px in (("reference/path", REFERENCE_RGBA, REFERENCE_LINE_PX),
                               ("travelled/path", TRAVELLED_RGBA, TRAVELLED_LINE_PX)):  # fmt: skip
             line = entity("world", eid, locked=False).lines.add()

@@ -33,7 +33,13 @@ from wmr_mujoco.recording import (
     recover,
 )
 from wmr_mujoco.recording.channels import _channels, channel_for
-from wmr_mujoco.recording.scene import CHASSIS_ALPHA, REFERENCE_LINE_PX
+from wmr_mujoco.recording.scene import (
+    CHASSIS_ALPHA,
+    FLOOR_MARGIN_M,
+    MARKER_GAP_M,
+    REFERENCE_LINE_PX,
+)
+from wmr_mujoco.recording.views import VIEW, VIEW_TOPIC, view_values
 from wmr_mujoco.signals import COLUMNS, SIGNALS, SPECS, WIDTH, Signals, SignalSpec
 
 Rows = Callable[..., np.ndarray]
@@ -175,7 +181,16 @@ def test_foxglove_decoders_read_every_message(
                           capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     decoded = json.loads(proc.stdout)
-    assert set(decoded) == set(TOPICS)
+    assert set(decoded) == {*TOPICS, VIEW_TOPIC}
+    # /wmr/view at the display rate (50 Hz: every 20th row), from the same rows.
+    view = decoded[VIEW_TOPIC]
+    assert view["count"] == 20 and view["stampMismatches"] == 0
+    want_view = view_values(rows[::20], 0.0)
+    fields = [f.replace("[", ".").rstrip("]") for f in VIEW.fields]  # xy_x[0] -> xy_x.0
+    assert list(view["fields"]) == fields
+    for k, field in enumerate(fields):
+        assert view["fields"][field] == [format(int(b), "016x")
+                                         for b in want_view[:, k].view(np.uint64)], field  # fmt: skip
     for c in CHANNELS:
         entry = decoded[c.topic]
         assert entry["count"] == 400
@@ -273,7 +288,22 @@ def test_geometry_from_the_compiled_model(caster: str, wheel: str) -> None:
     assert chassis_box.rgba[:3] == pytest.approx(tuple(mat_rgba[:3]))
     assert chassis_box.rgba[3] == pytest.approx(mat_rgba[3] * CHASSIS_ALPHA)
     assert chassis_box.rgba[3] < 1.0
-    assert g.top_height > 0
+    # Everything else keeps its own opacity: the casters (on the chassis body when they
+    # are balls) are as opaque as their material.
+    for name in ("caster_front", "caster_rear", "caster_front_wheel", "caster_rear_wheel"):
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if gid < 0:
+            continue
+        mat = model.mat_rgba[int(model.geom_matid[gid])]
+        centre = tuple(model.geom_pos[gid])
+        frame = "base_link" if model.geom_bodyid[gid] == chassis.id else model.body(
+            int(model.geom_bodyid[gid])).name  # fmt: skip
+        caster = next(s for s in g.shapes if s.frame == frame and s.kind == "sphere"
+                      and s.pos == pytest.approx(centre))  # fmt: skip
+        assert caster.rgba == pytest.approx(tuple(mat)), name
+    # The chassis's top: the deck box's top face, from its compiled size.
+    deck = model.geom("chassis_visual")
+    assert g.top_height == pytest.approx(float(deck.pos[2] + deck.size[2]))
     with pytest.raises(ValueError, match="chassis"):
         RobotGeometry.from_model(mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>"))
 
@@ -308,11 +338,15 @@ def test_tf_places_p0_behind_pc_and_turns_the_wheels(
     wheel = tfs["wheel_right"].rotation  # half a turn about the hinge axis y
     assert (wheel.x, wheel.y, wheel.z, wheel.w) == pytest.approx((0.0, 1.0, 0.0, 0.0), abs=1e-12)
     assert tfs["wheel_left"].rotation.w == pytest.approx(1.0)
-    grid = tfs["grid"].translation  # follows the robot, snapped to whole metres
-    assert (grid.x, grid.y, grid.z) == (3.0, 2.0, 0.0)
     ref = tfs["reference"]
     assert ref.parent_frame_id == "world"
-    assert ref.translation.z > base.translation.z  # the marker sits above the chassis
+    # The marker sits just above the chassis: the deck box's top (its half-height above
+    # base_link) plus the gap, not its bounding sphere's (about 1 m higher).
+    model = mujoco.MjModel.from_xml_string(model_xml)
+    deck = model.geom("chassis_visual")
+    top = float(deck.pos[2] + deck.size[2])
+    assert ref.translation.z == pytest.approx(base.translation.z + top + MARKER_GAP_M)
+    assert ref.translation.z - base.translation.z < 0.15
 
 
 def test_scene_draws_a_thick_reference_path_above_the_grid(
@@ -331,6 +365,42 @@ def test_scene_draws_a_thick_reference_path_above_the_grid(
     assert {"robot/base_link", "robot/wheel_right", "robot/wheel_left", "reference/marker",
             "travelled/path"} <= set(entities)  # fmt: skip
     assert entities["robot/base_link"].cubes[0].color.a < 1.0
+    # The floor: grid lines in world under the whole reference path, with the margin.
+    floor = entities["world/floor"]
+    assert floor.frame_id == "world"
+    grid = floor.lines[0]
+    assert grid.type == 2  # LINE_LIST
+    xs = [p.x for p in grid.points]
+    ys = [p.y for p in grid.points]
+    assert (
+        min(xs) <= ref[:, 0].min() - FLOOR_MARGIN_M and max(xs) >= ref[:, 0].max() + FLOOR_MARGIN_M
+    )
+    assert (
+        min(ys) <= ref[:, 1].min() - FLOOR_MARGIN_M and max(ys) >= ref[:, 1].max() + FLOOR_MARGIN_M
+    )
+
+
+def test_the_floor_grows_under_the_travelled_path(
+    tmp_path: Path, synthetic_rows: Rows, model_xml: str
+) -> None:
+    """Without a fixed reference path, the floor covers wherever the robot and the reference
+    went, by the end of the run (a grid that followed the robot would not)."""
+    path = tmp_path / "run.mcap"
+    rows = synthetic_rows(3000)
+    t = rows[:, 0]
+    rows[:, COLUMNS["pose"]] = np.column_stack([8.0 * t, -5.0 * t, np.zeros_like(t)])
+    rows[:, COLUMNS["q_r"]] = rows[:, COLUMNS["pose"]] + 0.1
+    record(path, rows, model_xml)
+    with open(path, "rb") as f:
+        *_, (schema, _, msg) = make_reader(f).iter_messages(topics=["/scene"])
+    entities = {e.id: e for e in _decode(schema, msg.data).entities}  # type: ignore[attr-defined]
+    points = entities["world/floor"].lines[0].points
+    xs, ys = [p.x for p in points], [p.y for p in points]
+    seen = rows[: int(np.searchsorted(t, msg.log_time / 1e9, side="right"))]
+    for cols in (COLUMNS["pose"], COLUMNS["q_r"]):
+        x, y = seen[:, cols.start], seen[:, cols.start + 1]
+        assert min(xs) <= x.min() - FLOOR_MARGIN_M and max(xs) >= x.max() + FLOOR_MARGIN_M
+        assert min(ys) <= y.min() - FLOOR_MARGIN_M and max(ys) >= y.max() + FLOOR_MARGIN_M
 
 
 def test_travelled_path_stays_bounded(tmp_path: Path, synthetic_rows: Rows, model_xml: str) -> None:
@@ -555,16 +625,29 @@ def test_layout_references_logged_paths(
     assert {"configById", "layout", "globalVariables"} <= set(layout)
     configs = layout["configById"]
     plots = [c for key, c in configs.items() if key.startswith("Plot!")]
-    assert len(plots) == len(plot_paths()) == 7
+    assert len(plots) == len(plot_paths()) == 10
+    view_fields = {f.split("[")[0] for f in VIEW.fields} | set(VIEW.fields)
     for config in plots:
-        for series in config["paths"]:
+        paths = [*config["paths"], *([config["xAxisPath"]] if "xAxisPath" in config else [])]
+        for series in paths:
             topic, _, field = series["value"].partition(".")
-            assert field in log[topic], series["value"]
+            if topic == VIEW_TOPIC:  # the display-rate channel the reader does not load
+                assert field.removesuffix("[:]") in view_fields, series["value"]
+                assert topic in log.topics
+            else:
+                assert field in log[topic], series["value"]
+        for series in config["paths"]:
             assert series["timestampMethod"] == "headerStamp"  # simulation time, live too
+    # Units in every title: a parenthesis naming a unit of the plotted signals.
+    for config in configs.values():
+        title = config["foxglovePanelTitle"]
+        if config in plots:
+            assert "(" in title and ")" in title, title
+    assert "m/s^2" in configs["Plot!sliding"]["foxglovePanelTitle"]
     three_d = configs["3D!wmr"]
     assert three_d["followTf"] == "base_link"
     assert set(three_d["topics"]) <= set(log.topics)
-    assert three_d["layers"]["grid"]["frameId"] == "grid"  # a frame the log's /tf moves
+    assert three_d["layers"] == {}  # the floor is in /scene, under the whole path
     # Frame-to-frame links subdued: no labels, thin, a translucent grey (#RRGGBBAA).
     links = three_d["scene"]["transforms"]
     assert links["showLabel"] is False and links["lineWidth"] < 1 and links["axisScale"] < 1

@@ -10,14 +10,15 @@ Pacing holds simulated time to wall-clock time times :attr:`LiveOptions.speed`.
 
 foxglove-sdk speaks the protocol under its current name, ``foxglove.sdk.v1``. A viewer that
 offers only the old name ``foxglove.websocket.v1`` (Foxglove Studio 1.x, older Lichtblick) is
-refused at the handshake; the server's log line for it is replaced by a one-line hint
-(:data:`REFUSED_HINT`) that says so and what to do.
+refused at the handshake; instead of the server's log line for it ("handshake failed"), the
+console gets a one-line hint (:data:`REFUSED_HINT`) that says so and what to do.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -59,15 +60,16 @@ class LiveOptions:
 
 
 class _RefusedHint(logging.Filter):
-    """Turns the server's "handshake failed" record into :data:`REFUSED_HINT`."""
+    """Says :data:`REFUSED_HINT` on stderr instead of the server's "handshake failed"."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         text = record.getMessage()
-        if "handshake failed" in text:
-            # foxglove-sdk: "Dropping client 127.0.0.1:55092: handshake failed"
-            client = text.removesuffix(": handshake failed").rsplit("Dropping client ", 1)[-1]
-            record.msg, record.args = REFUSED_HINT.format(client=client), ()
-        return True
+        if "handshake failed" not in text:
+            return True
+        # foxglove-sdk: "Dropping client 127.0.0.1:55092: handshake failed"
+        client = text.removesuffix(": handshake failed").rsplit("Dropping client ", 1)[-1]
+        print(REFUSED_HINT.format(client=client), file=sys.stderr, flush=True)
+        return False
 
 
 def _install_hint() -> None:

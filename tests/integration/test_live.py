@@ -103,7 +103,7 @@ def test_wmr_run_live_with_a_ws_protocol_client(tmp_path: Path, node_modules: Pa
                     value = value[part]
                 assert value == log.rows[k, col], (c.topic, field)  # the logged bits, live
             n += 1
-    assert n >= 100 and clocked >= 90
+    assert n >= 45 and clocked >= 40  # of the 100 messages asked for, half are /wmr/view
     assert all(int(m["stamp"]) % period == 0 for c in CHANNELS for m in got["messages"][c.topic])
 
 

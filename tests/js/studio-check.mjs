@@ -3,6 +3,13 @@
 //
 //   node studio-check.mjs --assets STUDIO_ASSETS_DIR --log RUN.mcap --layout LAYOUT.json
 //                         --chromium /usr/bin/chromium --out OUT_DIR
+//   node studio-check.mjs ... --ws ws://127.0.0.1:PORT --shot-after MS
+//
+// With --ws, Studio connects to a live Foxglove WebSocket server instead, offering the
+// protocol's current name, foxglove.sdk.v1 (Studio 1.48 hard-codes the old name,
+// foxglove.websocket.v1, for the same protocol: the served bundle has that one string
+// replaced, as any viewer that speaks the current name would offer it), and the screenshot
+// is taken --shot-after milliseconds after Studio has connected.
 //
 // Serves the app (studio-base's prebuilt bundle, React 17 UMD builds, studio/index.html and
 // boot.js) and the log (CORS and Range requests, which Studio's remote-file source needs)
@@ -20,7 +27,8 @@ const args = Object.fromEntries(
   process.argv.slice(2).reduce((acc, a, i, all) => (a.startsWith("--") ? [...acc, [a.slice(2), all[i + 1]]] : acc), []),
 );
 const assets = resolve(args.assets);
-const logPath = resolve(args.log);
+const logPath = args.log ? resolve(args.log) : undefined;
+const live = args.ws;
 const out = resolve(args.out);
 mkdirSync(out, { recursive: true });
 const modules = join(here, "node_modules");
@@ -61,6 +69,12 @@ const server = createServer((req, res) => {
     createReadStream(file, { start, end }).pipe(res);
     return;
   }
+  if (live && type === "text/javascript" && file.startsWith(assets)) {
+    const text = readFileSync(file, "utf8").replaceAll('"foxglove.websocket.v1"', '"foxglove.sdk.v1"');
+    res.writeHead(200, { "Content-Type": type, "Content-Length": Buffer.byteLength(text) });
+    res.end(req.method === "HEAD" ? undefined : text);
+    return;
+  }
   res.writeHead(200, { "Content-Type": type, "Content-Length": size, "Accept-Ranges": "bytes" });
   if (req.method === "HEAD") { res.end(); return; }
   createReadStream(file).pipe(res);
@@ -84,7 +98,9 @@ try {
   report.notFound = [];
   page.on("response", (r) => { if (r.status() === 404) report.notFound.push(r.url()); });
   const seek = args.time ? `&time=${encodeURIComponent(args.time)}` : "";
-  const url = `${base}/?ds=remote-file&ds.url=${encodeURIComponent(`${base}/run.mcap`)}${seek}`;
+  const url = live
+    ? `${base}/?ds=foxglove-websocket&ds.url=${encodeURIComponent(live)}`
+    : `${base}/?ds=remote-file&ds.url=${encodeURIComponent(`${base}/run.mcap`)}${seek}`;
   await page.goto(url, { waitUntil: "domcontentloaded", timeout: 120_000 });
   await page.waitForFunction(() => window.__wmrBooted || window.__wmrBootError, { timeout: 120_000 });
   report.bootError = await page.evaluate(() => window.__wmrBootError ?? null);
@@ -94,12 +110,20 @@ try {
       if (b.closest("[role='tooltip'], .MuiPopover-root, .MuiTooltip-popper") && b.querySelector("svg")) b.click();
     }
   });
-  // Wait until the panels stop changing: Studio loads a remote file in blocks and the
-  // plots fill in as they arrive.
+  // Live: the screenshot a fixed time after Studio says it is connected.
+  if (live) {
+    // Connected: the server's channels are listed (its advertisement has arrived).
+    await page.waitForFunction(() => document.body.innerText.includes("/wmr/step"),
+                               { timeout: 120_000 });
+    report.connectedAt = Date.now();
+    await new Promise((r) => setTimeout(r, Number(args["shot-after"] ?? 5000)));
+  }
+  // File: wait until the panels stop changing: Studio loads a remote file in blocks and
+  // the plots fill in as they arrive.
   const started = Date.now();
   let previous = "";
   let stableSince = Date.now();
-  for (;;) {
+  for (;live === undefined;) {
     await new Promise((r) => setTimeout(r, 3000));
     const shot = Buffer.from(await page.screenshot({ encoding: "binary" })).toString("base64");
     if (shot !== previous) stableSince = Date.now();

@@ -1,7 +1,8 @@
 // Boots Foxglove Studio 1.48 (its web bundle's App component) the way its own web build
 // does, with two test-friendly parts: an in-memory layout storage holding the layout
 // served at /layout.json (selected as the current layout), and an in-memory app
-// configuration. The data source comes from the page URL (?ds=remote-file&ds.url=...).
+// configuration. The data source comes from the page URL (?ds=remote-file&ds.url=... for a
+// file, ?ds=foxglove-websocket&ds.url=ws://... for a live server).
 (async () => {
   const studio = window;  // the UMD bundle puts its exports on the global object
   const layoutData = await (await fetch("/layout.json")).json();
@@ -43,7 +44,8 @@
   await studio.initI18n();
   const element = window.React.createElement(studio.App, {
     deepLinks: [window.location.href],
-    dataSources: [new studio.RemoteDataSourceFactory(), new studio.McapLocalDataSourceFactory()],
+    dataSources: [new studio.RemoteDataSourceFactory(), new studio.McapLocalDataSourceFactory(),
+                  new studio.FoxgloveWebSocketDataSourceFactory()],
     appConfiguration: new MemoryAppConfiguration({ "ui.colorScheme": "light", timezone: "UTC" }),
     layoutStorage: new MemoryLayoutStorage(),
     extensionLoaders: [],

@@ -670,3 +670,23 @@ def test_layout_references_logged_paths(
     # The file shipped in the package is this layout (regenerate it with `wmr layout`).
     shipped = Path(__file__).parents[2] / "wmr_mujoco" / "layouts" / "wmr.json"
     assert shipped.read_text(encoding="utf-8") == layout_text()
+
+
+def test_the_docs_picture_is_of_the_current_layout() -> None:
+    """docs/foxglove.png is taken by the Studio test with the layout whose hash and panels
+    docs/foxglove.json records: a changed layout makes the picture stale, and this fails
+    until `scripts/update_foxglove_picture.sh` takes it again."""
+    import hashlib
+
+    from wmr_mujoco.recording import layout_text
+
+    docs = Path(__file__).parents[2] / "docs"
+    picture = json.loads((docs / "foxglove.json").read_text())
+    assert (docs / "foxglove.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    configs = json.loads(layout_text())["configById"]
+    assert picture["panels"] == sorted(c["foxglovePanelTitle"] for c in configs.values()), (
+        "docs/foxglove.png shows another layout: run scripts/update_foxglove_picture.sh"
+    )
+    assert picture["layout_sha256"] == hashlib.sha256(layout_text().encode()).hexdigest(), (
+        "docs/foxglove.png shows another layout: run scripts/update_foxglove_picture.sh"
+    )

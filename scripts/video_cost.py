@@ -98,11 +98,15 @@ def main() -> None:
         camera = _camera_bytes(tmp / "video" / "run.mcap") * per_minute
         mp4 = (tmp / "video" / "video.mp4").stat().st_size * per_minute
         log_plain = (tmp / "plain" / "run.mcap").stat().st_size * per_minute
-        print(f"MB a minute of simulated time: /camera in the log {camera:.2f} "
-              f"(the log without video: {log_plain:.2f}), video.mp4 {mp4:.2f}")
-        print(f"whole run, {args.scenario}, {args.duration:g} s simulated: "
-              f"{plain:.1f} s without video, {filmed:.1f} s with --video "
-              f"(+{filmed - plain:.1f} s, x{filmed / plain:.2f})")
+        print(
+            f"MB a minute of simulated time: /camera in the log {camera:.2f} "
+            f"(the log without video: {log_plain:.2f}), video.mp4 {mp4:.2f}"
+        )
+        print(
+            f"whole run, {args.scenario}, {args.duration:g} s simulated: "
+            f"{plain:.1f} s without video, {filmed:.1f} s with --video "
+            f"(+{filmed - plain:.1f} s, x{filmed / plain:.2f})"
+        )
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -189,8 +189,8 @@ def test_foxglove_decoders_read_every_message(
     fields = [f.replace("[", ".").rstrip("]") for f in VIEW.fields]  # xy_x[0] -> xy_x.0
     assert list(view["fields"]) == fields
     for k, field in enumerate(fields):
-        assert view["fields"][field] == [format(int(b), "016x")
-                                         for b in want_view[:, k].view(np.uint64)], field  # fmt: skip
+        want = [format(int(b), "016x") for b in want_view[:, k].view(np.uint64)]
+        assert view["fields"][field] == want, field
     for c in CHANNELS:
         entry = decoded[c.topic]
         assert entry["count"] == 400

@@ -104,8 +104,10 @@ def test_without_opengl_the_run_is_refused_in_one_line(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     env["__EGL_VENDOR_LIBRARY_FILENAMES"] = str(tmp_path / "none.json")
     out = tmp_path / "run"
-    run = subprocess.run([*WMR, "run", "paper-nominal", "--video", "--out", str(out)],
-                         capture_output=True, text=True, timeout=300, env=env, check=False)  # fmt: skip
+    run = subprocess.run(
+        [*WMR, "run", "paper-nominal", "--video", "--out", str(out)],
+        capture_output=True, text=True, timeout=300, env=env, check=False,
+    )  # fmt: skip
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("wmr run: error: --video:"), run.stderr

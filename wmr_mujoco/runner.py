@@ -31,6 +31,7 @@ from wmr_mujoco.recording import (
     LiveOptions,
     LiveStreamer,
     McapRecorder,
+    VideoOptions,
     end_writer,
     start_writer_process,
 )
@@ -159,7 +160,8 @@ def run(
 ) -> RunOutcome:
     """Run ``scn``; with ``out_dir`` write ``run.mcap`` and ``summary.json`` there.
 
-    ``log`` defaults to the scenario's ``output.log``. The log is written by a separate
+    ``log`` defaults to the scenario's ``output.log``; ``output.video`` films the run into
+    the log and ``video.mp4`` (:mod:`wmr_mujoco.recording.video`). The log is written by a separate
     process (``background_log``, see :class:`~wmr_mujoco.recording.BackgroundMcapRecorder`)
     unless ``live`` is on. ``compiled`` chooses the step loop as in
     :func:`~wmr_mujoco.sim.simulate`. The paper's figures are drawn from the log by
@@ -201,14 +203,24 @@ def run(
                 if writer_process is not None:
                     stack.callback(end_writer, writer_process)  # unless a recorder adopts it
                 recorders = list(extra_recorders)
+                o = scn.output
                 live_opts = (
-                    LiveOptions(host=scn.output["live_host"], port=scn.output["live_port"])
+                    LiveOptions(host=o["live_host"], port=o["live_port"], rate_hz=o["live_rate_hz"])
                     if live
                     else None
                 )
+                video = None
+                if o["video"] and (logging or live):
+                    mp4 = out / "video.mp4" if logging and out is not None else None
+                    video = VideoOptions(
+                        rate_hz=o["video_rate_hz"], width=o["video_width"],
+                        height=o["video_height"], mp4=None if mp4 is None else str(mp4),
+                    )  # fmt: skip
+                    if mp4 is not None:
+                        files.append(mp4)
                 if logging and out is not None:
                     mcap_path = out / "run.mcap"
-                    log_args = _log_args(scn, parts, kind, scenario_text)
+                    log_args = _log_args(scn, parts, kind, scenario_text, video)
                     # Encoding the log costs about what the simulation does; a writer process
                     # does it on another core unless the same recorder serves a live view.
                     recorder: McapRecorder | BackgroundMcapRecorder
@@ -223,7 +235,7 @@ def run(
                     recorders.append(recorder)
                     files.append(mcap_path)
                 elif live_opts is not None:
-                    scene = _recording_options(scn, parts)
+                    scene = _recording_options(scn, parts, video)
                     recorders.append(stack.enter_context(LiveStreamer(live=live_opts, **scene)))
                 result = simulate(
                     parts.plant,
@@ -255,10 +267,13 @@ def run(
     return RunOutcome(result, summary, out, files)
 
 
-def _recording_options(scn: Scenario, parts: Parts) -> dict[str, Any]:
+def _recording_options(
+    scn: Scenario, parts: Parts, video: VideoOptions | None = None
+) -> dict[str, Any]:
     """What the log and the live view draw the scene with (the reference path costs 500
-    samples of the reference)."""
+    samples of the reference), and the camera's ``video`` if any."""
     return {
+        **({"video": video} if video is not None else {}),
         "model_xml": parts.model_xml,
         # The scene's shapes come from the compiled model: the MuJoCo plant's own, or (the
         # analytic plant) the recorder compiles the same MJCF.
@@ -267,6 +282,7 @@ def _recording_options(scn: Scenario, parts: Parts) -> dict[str, Any]:
         "scene_rate_hz": scn.output["scene_rate_hz"],
         "d": scn.robot.d,
         "reference_path": parts.reference.path(scn.sim.duration),
+        "tau_max": scn.controller.torque.tau_max,
     }
 
 
@@ -326,7 +342,13 @@ def _log_recorder(scn: Scenario, parts: Parts, out: Path) -> McapRecorder:
     return McapRecorder(out / "run.mcap", **_log_args(scn, parts, scn.plant, None))
 
 
-def _log_args(scn: Scenario, parts: Parts, plant: str, scenario_text: str | None) -> dict[str, Any]:
+def _log_args(
+    scn: Scenario,
+    parts: Parts,
+    plant: str,
+    scenario_text: str | None,
+    video: VideoOptions | None = None,
+) -> dict[str, Any]:
     """The metadata, attachments and scene of a run's log."""
     return {
         "metadata": metadata(scn, plant),
@@ -335,7 +357,7 @@ def _log_args(scn: Scenario, parts: Parts, plant: str, scenario_text: str | None
             "scenario.toml": (scenario_text or scn.to_toml()).encode(),
             "scenario.resolved.toml": scn.to_toml().encode(),
         },
-        **_recording_options(scn, parts),
+        **_recording_options(scn, parts, video),
     }
 
 

@@ -509,8 +509,8 @@ def reference_from_jet(
     h: float,
     d: float,
     inv_d: float,
-    phis: Sequence[float],
-    ws: Sequence[float],
+    phis: Sequence[float] | Array,
+    ws: Sequence[float] | Array,
 ) -> tuple[float, float, float, float, float, float, float]:
     """The reference robot of eq. 4 at ``t``, from the path's ``jet`` and the heading table.
 
@@ -549,26 +549,36 @@ def reference_from_jet(
     return x, y, phi, u, w, u_dot, w_dot
 
 
-def reference_block(
-    path: Any,
-    period: float,
-    turn: float,
-    inv_h: float,
-    h: float,
-    d: float,
-    inv_d: float,
-    phis: Any,
-    ws: Any,
-    k0: int,
-    dt: float,
-    out: Any,
-) -> None:
+class ReferenceTable(NamedTuple):
+    """A built-in path and the heading table of its reference robot, as numbers (what
+    :func:`reference_block` samples; :meth:`PathReference.compiled`).
+
+    Attributes:
+        path: the path's shape (:class:`SinusoidPath` ... :class:`SplinePath`).
+        period, turn, inv_h, h, d, inv_d, phis, ws: the table's arguments of
+            :func:`reference_from_jet`.
+    """
+
+    path: Any
+    period: float
+    turn: float
+    inv_h: float
+    h: float
+    d: float
+    inv_d: float
+    phis: Array
+    ws: Array
+
+
+def reference_block(table: ReferenceTable, k0: int, dt: float, out: Any) -> None:
     """``out[i] = reference at (k0 + i) dt`` for every row of ``out`` ``(n, 7)``, compiled:
-    the built-in ``path``'s jet (:func:`path_jet`) and the heading table."""
+    the built-in path's jet (:func:`path_jet`) and the heading table."""
+    tb = table
     for i in range(out.shape[0]):
         t = (k0 + i) * dt
-        jet = path_jet(path, t)
-        r = reference_from_jet(jet, t, period, turn, inv_h, h, d, inv_d, phis, ws)
+        jet = path_jet(tb.path, t)
+        r = reference_from_jet(jet, t, tb.period, tb.turn, tb.inv_h, tb.h, tb.d, tb.inv_d,
+                               tb.phis, tb.ws)  # fmt: skip
         for j in range(7):
             out[i, j] = r[j]
 
@@ -833,11 +843,10 @@ class PathReference:
         """Whether the path is a built-in one, whose jet :func:`path_jet` computes."""
         return type(getattr(self.curve, "shape", None)) in path_jet.registry
 
-    def compiled_args(self, t_end: float) -> tuple[Any, ...]:
+    def compiled(self, t_end: float) -> ReferenceTable:
         """Everything :func:`reference_block` needs to sample up to ``t_end`` (s) compiled.
 
-        Extends the heading table to cover ``t_end`` first; the arrays are views of the
-        table, valid until it is extended again.
+        Extends the heading table to cover ``t_end`` first; the table's arrays are copies.
         """
         if not self.compilable:
             raise TypeError(f"path {type(self.curve).__name__} has no compiled jet")
@@ -851,13 +860,11 @@ class PathReference:
                 np.asarray(shape.end, dtype=np.float64),
                 float(shape.end_time),
             )
-        table = self._table()
-        return (
-            shape,
-            *table[:6],
-            np.frombuffer(self._phi, dtype=np.float64),
-            np.frombuffer(self._w, dtype=np.float64),
-        )
+        period, turn, inv_h, h, d, inv_d, _, _ = self._table()
+        return ReferenceTable(
+            shape, period, turn, inv_h, h, d, inv_d,
+            np.array(self._phi, dtype=np.float64), np.array(self._w, dtype=np.float64),
+        )  # fmt: skip
 
     def path(self, t_end: float, n: int = 500) -> Array:
         """``(n, 2)`` points ``(x_r, y_r)`` (m) at ``linspace(0, t_end, n)``, for plotting."""

@@ -80,7 +80,9 @@ def test_without_rows_a_member_holds_one_chunk_and_the_same_summary() -> None:
 
 
 def test_members_of_one_compiled_type_share_a_group_and_others_do_not() -> None:
-    same = [member(*MEMBERS[0]), member(*MEMBERS[1]), member(*MEMBERS[2])]
-    assert len({m.key() for m in same}) == 1  # masses, gains, CoM offset: one group
-    other = [member(*MEMBERS[5]), member(*MEMBERS[6]), member(*MEMBERS[7])]
-    assert len({m.key() for m in [same[0], *other]}) == 4  # torque law, plant, sensor
+    sweep = [["robot.m_c=40", "robot.I_c=20"], ["robot.d=0.2"], ["controller.torque.K=[0.2, 0.1]"]]
+    same = [member("paper-disturbance", sets) for sets in sweep]
+    assert len({m.key() for m in same}) == 1  # masses, CoM offset, gains: one group
+    other = [member(*MEMBERS[i]) for i in (4, 5, 6, 7)]
+    # the disturbance's terms, the torque law, the plant, the sensor: a group each
+    assert len({m.key() for m in [same[0], *other]}) == 5

@@ -228,9 +228,9 @@ def test_compiled_reference_samples_are_sample_tuples(kind, d, options) -> None:
     ref = make_reference(kind, d=d, **options)
     dt, n = 0.001, 25_000
     out = np.empty((n, 7))
-    reference_block(*ref.compiled_args(n * dt), 0, dt, out)  # the same code, in Python
+    reference_block(ref.compiled(n * dt), 0, dt, out)  # the same code, in Python
     fast = np.empty((n, 7))
-    kernel.reference_sampler()(*ref.compiled_args(n * dt), 0, dt, fast)  # compiled
+    kernel.reference_sampler()(ref.compiled(n * dt), 0, dt, fast)  # compiled
     plain = np.array([ref.sample_tuple(k * dt) for k in range(n)])
     np.testing.assert_array_equal(out, plain)
     np.testing.assert_array_equal(fast, plain)

@@ -86,7 +86,7 @@ from wmr_mujoco.runner import build_disturbance
 from wmr_mujoco.runner import run as run_scenario
 from wmr_mujoco.signals import Signals
 from wmr_mujoco.sim.kernel import fast
-from wmr_mujoco.sim.metrics import RunMetrics
+from wmr_mujoco.sim.metrics import RunMetrics, accumulate
 
 __all__ = [
     "SLIP_THRESHOLD",
@@ -432,7 +432,7 @@ def open_loop_drift(
 # --------------------------------------------------------------------------- (c) closed loop
 def _logged_summary(run: LoggedRun) -> dict[str, Any]:
     """The summary metrics of the logged run, recomputed from the log (no wall time)."""
-    metrics = RunMetrics(run.control_dt)
+    metrics = RunMetrics(run.control_dt, accumulator=fast(accumulate))
     metrics.add(Signals.from_arrays(run.signals).rows)
     summary = metrics.summary(planned_duration=run.scenario.sim.duration, complete=run.complete)
     return {

@@ -117,10 +117,11 @@ class StepController:
 
     @property
     def modules(self) -> frozenset[str]:
-        """The modules of the configuration's type and step function: what the compiled loop
-        must see of a plugin."""
+        """The modules of the configuration's type and step function outside the package:
+        what the compiled loop must see of a plugin (none for a built-in)."""
         step = control_step.dispatch(type(self.config))
-        return frozenset({type(self.config).__module__, step.__module__})
+        found = {type(self.config).__module__, step.__module__}
+        return frozenset(m for m in found if m.split(".")[0] != "wmr_mujoco")
 
     def reset(self, dt: float) -> None:
         if not dt > 0:

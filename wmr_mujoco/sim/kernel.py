@@ -154,6 +154,8 @@ def fingerprint(objects: dict[str, Any]) -> str:
     import numba
 
     h = hashlib.sha256(f"{numba.__version__} {mujoco.__version__} {np.__version__}".encode())
+    # How the seams compile is part of what is compiled.
+    h.update(inspect.getsource(_overload_seam).encode())
     for key in sorted(objects):
         obj = objects[key]
         if isinstance(obj, (types.FunctionType, type)):
@@ -199,7 +201,7 @@ def _overload_seam(seam: Any) -> None:
 
     namespace: dict[str, Any] = {"pick": pick}
     exec(source, namespace)
-    overload(seam)(namespace["typing"])
+    overload(seam, inline="always")(namespace["typing"])
 
 
 def _register(objects: dict[str, Any]) -> None:

@@ -25,16 +25,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from enum import IntEnum
+from functools import singledispatch
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wmr_mujoco.control.protocol import ControlOutput, control_step
+from wmr_mujoco.disturbances import Table, table_block
 from wmr_mujoco.plant.arrays import PlantMemory, Reading
 from wmr_mujoco.plant.drive import actuate, advance, events, problem, read
 from wmr_mujoco.plant.motor import Actuation, Currents, motor_step
+from wmr_mujoco.reference import ReferenceTable, reference_block
 from wmr_mujoco.signals import write_row
+from wmr_mujoco.sim.metrics import MetricSums, accumulate
 from wmr_mujoco.sim.sensor import EncoderMemory, Sensor, encoders, sense
 
 Array = NDArray[np.float64]
@@ -201,15 +205,61 @@ def run_steps(
     return k, code, state
 
 
+class Sampled(NamedTuple):
+    """A chunk's reference or ``tau_d`` that Python samples before the chunk (a Python
+    plugin's path, band-limited noise): :func:`run_members` leaves it as it is."""
+
+
+@singledispatch
+def sample_reference(source: Any, k0: int, dt: float, out: Array) -> None:
+    """The reference samples of the chunk from control step ``k0`` into ``out`` ``(n, 7)``:
+    a built-in path's :class:`~wmr_mujoco.reference.ReferenceTable`, or :class:`Sampled`."""
+    raise TypeError(f"not a reference source: {type(source).__name__}")
+
+
+@sample_reference.register
+def _(source: ReferenceTable, k0: int, dt: float, out: Array) -> None:
+    reference_block(source, k0, dt, out)
+
+
+@sample_reference.register
+def _(source: Sampled, k0: int, dt: float, out: Array) -> None:
+    return None
+
+
+@singledispatch
+def sample_disturbance(
+    source: Any, k0: int, control_dt: float, dt: float, substeps: int, out: Array
+) -> None:
+    """``tau_d`` at every physics step of the chunk from control step ``k0`` into ``out``
+    ``(n substeps, 2)``: a closed-form :class:`~wmr_mujoco.disturbances.Table`, or
+    :class:`Sampled`."""
+    raise TypeError(f"not a disturbance source: {type(source).__name__}")
+
+
+@sample_disturbance.register
+def _(source: Table, k0: int, control_dt: float, dt: float, substeps: int, out: Array) -> None:
+    table_block(source, k0, control_dt, dt, substeps, out)
+
+
+@sample_disturbance.register
+def _(source: Sampled, k0: int, control_dt: float, dt: float, substeps: int, out: Array) -> None:
+    return None
+
+
 class Setup(NamedTuple):
     """What a member of a population runs with: its plant's arrays, sensor, motors,
-    controller and divergence bounds (:func:`run_steps`'s arguments of those names)."""
+    controller and divergence bounds (:func:`run_steps`'s arguments of those names), its
+    reference and disturbance sources, and its metrics' running sums."""
 
     plant: Any
     sensor: Sensor
     motor: Any
     controller: Any
     limits: Limits
+    reference: Any
+    disturbance: Any
+    metrics: MetricSums
 
 
 def run_members(
@@ -221,25 +271,33 @@ def run_members(
     substeps: int,
     control_dt: float,
     dt: float,
-    refs: Any,
-    tau_ds: Any,
-    noises: Any,
-    outs: Any,
+    ns: NDArray[np.int64],
+    refs: Array,
+    tau_ds: Array,
+    noises: Array,
+    rows: Any,
+    offsets: NDArray[np.int64],
     done: NDArray[np.int64],
     codes: NDArray[np.int64],
 ) -> None:
-    """:func:`run_steps` for each active member ``i`` of a population in turn, from control
-    step ``k0``: ``setups[i]`` and ``refs[i]``, ``tau_ds[i]``, ``noises[i]``, ``outs[i]`` are
-    its arguments, ``states[i]`` its state (replaced by the next one), and ``done[i]``,
-    ``codes[i]`` receive the steps it ran and why it stopped. A single run is a population
-    of one."""
+    """A chunk of every active member ``i`` of a population in turn, from control step
+    ``k0``: its reference and ``tau_d`` for ``ns[i]`` steps (into ``refs[i]``,
+    ``tau_ds[i]``), :func:`run_steps` with ``setups[i]``, ``states[i]`` (replaced by the
+    next one), ``noises[i]`` and its rows ``rows[i]`` from ``offsets[i]``, then its metrics.
+    ``done[i]`` and ``codes[i]`` receive the steps it ran and why it stopped. A single run
+    is a population of one."""
     for i in range(len(setups)):
         if active[i]:
-            s = setups[i]
+            s, n, at = setups[i], ns[i], offsets[i]
+            ref, tau_d = refs[i, :n], tau_ds[i, : n * substeps]
+            sample_reference(s.reference, k0, control_dt, ref)
+            sample_disturbance(s.disturbance, k0, control_dt, dt, substeps, tau_d)
+            out = rows[i][at : at + n]
             k, code, state = run_steps(
                 mj_step, s.plant, s.sensor, s.motor, s.controller, states[i], k0, substeps,
-                control_dt, dt, refs[i], tau_ds[i], noises[i], s.limits, outs[i],
+                control_dt, dt, ref, tau_d, noises[i, :n], s.limits, out,
             )  # fmt: skip
+            accumulate(s.metrics, out[:k])
             states[i] = state
             done[i] = k
             codes[i] = code

@@ -43,7 +43,7 @@ from wmr_mujoco.plant.motor import make_motor
 from wmr_mujoco.reference import Reference
 from wmr_mujoco.signals import COLUMNS, WIDTH, Recorder, RecorderError, Signals
 from wmr_mujoco.sim import kernel
-from wmr_mujoco.sim.loop import Limits, LoopState, Setup, Stop, run_members
+from wmr_mujoco.sim.loop import Limits, LoopState, Sampled, Setup, Stop, run_members
 from wmr_mujoco.sim.metrics import RunMetrics
 from wmr_mujoco.sim.options import SimOptions
 from wmr_mujoco.sim.sensor import NO_COUNTS, make_sensor
@@ -187,9 +187,11 @@ class Member:
         else:
             self.config = controller
         self.state = LoopState(plant.memory, NO_COUNTS, (0.0, 0.0), adaptive)
-        self.sample_block = _reference_sampler(reference, control_dt, use_kernel)
-        self.disturbance_block = _disturbance_sampler(
-            disturbance, control_dt, options.dt, self.substeps, use_kernel
+        self.reference_source, self.sample_block = _reference_source(
+            reference, control_dt, self.n_steps, self.compiled, use_kernel
+        )
+        self.disturbance_source, self.disturbance_block = _disturbance_source(
+            disturbance, control_dt, options.dt, self.substeps, self.compiled, use_kernel
         )
         self.keep_signals = keep_signals
         self.rows = (
@@ -202,6 +204,11 @@ class Member:
         self.stopped: RecorderError | None = None
         self.wall = 0.0
 
+    def setup(self) -> Setup:
+        """What the step loop runs this member with."""
+        return Setup(self.plant.arrays, self.sensor, self.motor, self.config, self.limits,
+                     self.reference_source, self.disturbance_source, self.metrics.sums)  # fmt: skip
+
     @property
     def running(self) -> bool:
         """Whether the run has steps left and nothing stopped it."""
@@ -213,31 +220,35 @@ class Member:
         timing = (self.substeps, self.options.control_dt, self.options.dt)
         if not self.compiled:
             return ("interpreted", id(self), *timing)
-        types = kernel.type_of(self.plant.arrays, self.sensor, self.motor, self.config, self.state)
+        types = kernel.type_of(*self.setup(), self.state)
         return (types, *timing, self.controller.modules)  # type: ignore[attr-defined]
 
-    def inputs(self) -> tuple[Array, Array, Array, Array]:
-        """The step loop's inputs for the next chunk: reference, ``tau_d``, noise, rows."""
-        t0 = _time.perf_counter()
-        k = self.k
-        n = min(CHUNK, self.n_steps - k)
-        ref = self.sample_block(k, n)
-        tau_d = self.disturbance_block(k, n)
-        noise = (
-            self.rng.standard_normal((n, 5)) * self.noise_std
-            if self.sensor.noisy
-            else _NO_NOISE[:n]
-        )
-        out = self.rows[k : k + n] if self.keep_signals else self.rows[:n]
-        self.wall += _time.perf_counter() - t0
-        return ref, tau_d, noise, out
+    def chunk(self) -> tuple[int, int]:
+        """The next chunk's length and where its rows go in :attr:`rows`."""
+        n = min(CHUNK, self.n_steps - self.k)
+        return n, (self.k if self.keep_signals else 0)
 
-    def take(self, out: Array, done: int, code: Stop, state: LoopState, wall: float) -> None:
-        """Take a chunk's outcome: ``done`` rows of ``out``, why it stopped, the new state;
-        ``wall``: the member's share of the chunk's time (s)."""
+    def inputs(self, ref: Array, tau_d: Array, noise: Array) -> None:
+        """This thread: what Python samples of the next chunk (``ref``, ``tau_d`` for the
+        sources the step loop does not sample itself; the noise), into the views given."""
+        t0 = _time.perf_counter()
+        k, (n, _) = self.k, self.chunk()
+        if self.sample_block is not None:
+            ref[:n] = self.sample_block(k, n)
+        if self.disturbance_block is not None:
+            tau_d[: n * self.substeps] = self.disturbance_block(k, n)
+        if self.sensor.noisy:
+            np.multiply(self.rng.standard_normal((n, 5)), self.noise_std, out=noise[:n])
+        self.wall += _time.perf_counter() - t0
+
+    def take(self, done: int, code: Stop, state: LoopState, wall: float) -> None:
+        """This thread: a chunk's outcome (``done`` rows written at :meth:`chunk`'s place, the
+        metrics taken by the step loop), why it stopped, the new state; ``wall``: the
+        member's share of the chunk's time (s)."""
         t0 = _time.perf_counter()
         self.state = state
-        block = out[:done]
+        at = self.k if self.keep_signals else 0
+        block = self.rows[at : at + done]
         if done:
             self.last_row[:] = block[-1]
         try:
@@ -246,7 +257,6 @@ class Member:
         except RecorderError as exc:  # the rows every recorder holds end before
             self.stopped = exc
         else:
-            self.metrics.add(block)
             self.k += done
             self.code = Stop(code)
         self.wall += wall + _time.perf_counter() - t0
@@ -285,7 +295,8 @@ class Member:
 
 
 class _Group:
-    """Members stepped by one call of the step loop (:func:`~.loop.run_members`)."""
+    """Members stepped by one call of the step loop (:func:`~.loop.run_members`), with the
+    buffers of a chunk of every member."""
 
     def __init__(self, members: list[Member]) -> None:
         self.members = members
@@ -294,20 +305,24 @@ class _Group:
             first.substeps, first.options.control_dt, first.options.dt,
         )  # fmt: skip
         self.compiled = first.compiled
-        self.setups = self._list(
-            [Setup(m.plant.arrays, m.sensor, m.motor, m.config, m.limits) for m in members]
-        )
+        self.setups = self._list([m.setup() for m in members])
         self.states = self._list([m.state for m in members])
+        self.rows = self._list([m.rows for m in members])
         if self.compiled:
             self.mj_step: Any = kernel.mj_step_function()
             self.steps: Callable[..., Any] = kernel.member_loop(first.controller.modules)  # type: ignore[attr-defined]
         else:
             self.mj_step, self.steps = first.plant.python_step, run_members
-        self.active = np.zeros(len(members), np.bool_)
-        self.done = np.zeros(len(members), np.int64)
-        self.codes = np.zeros(len(members), np.int64)
-        self.chunk: tuple[Any, ...] = ()
-        self.outs: list[Array] = []
+        g = len(members)
+        self.refs = np.empty((g, CHUNK, 7))
+        self.tau_ds = np.empty((g, CHUNK * self.substeps, 2))
+        self.noises = np.zeros((g, CHUNK, 5))
+        self.active = np.zeros(g, np.bool_)
+        self.ns = np.zeros(g, np.int64)
+        self.offsets = np.zeros(g, np.int64)
+        self.done = np.zeros(g, np.int64)
+        self.codes = np.zeros(g, np.int64)
+        self.k0 = -1
         self.wall = 0.0
 
     def _list(self, items: list[Any]) -> Any:
@@ -318,30 +333,26 @@ class _Group:
         return any(m.running for m in self.members)
 
     def prepare(self) -> None:
-        """This thread: the inputs of the next chunk of every member still running."""
-        k0 = min(m.k for m in self.members if m.running)
-        columns: list[list[Any]] = [[], [], [], []]
-        self.outs = []
+        """This thread: the next chunk of every member still running."""
+        self.k0 = min(m.k for m in self.members if m.running)
         for i, m in enumerate(self.members):
             self.active[i] = m.running
-            inputs = m.inputs() if m.running else _IDLE
-            for column, value in zip(columns, inputs, strict=True):
-                column.append(value)
-            self.outs.append(inputs[3])
-        self.chunk = (k0, *(self._list(c) for c in columns))
+            if m.running:
+                self.ns[i], self.offsets[i] = m.chunk()
+                m.inputs(self.refs[i], self.tau_ds[i], self.noises[i])
+
+    def arguments(self) -> tuple[Any, ...]:
+        """The arguments of :func:`~.loop.run_members` for the prepared chunk."""
+        timing = (self.substeps, self.control_dt, self.dt)
+        return (self.mj_step, self.setups, self.states, self.active, self.k0, *timing,
+                self.ns, self.refs, self.tau_ds, self.noises, self.rows, self.offsets,
+                self.done, self.codes)  # fmt: skip
 
     def step(self) -> None:
         """Any thread: one chunk of every active member (the GIL is released while it steps)."""
         t0 = _time.perf_counter()
         self.steps(*self.arguments())
         self.wall = _time.perf_counter() - t0
-
-    def arguments(self) -> tuple[Any, ...]:
-        """The arguments of :func:`~.loop.run_members` for the prepared chunk."""
-        k0, refs, tau_ds, noises, outs = self.chunk
-        timing = (self.substeps, self.control_dt, self.dt)
-        return (self.mj_step, self.setups, self.states, self.active, k0, *timing, refs, tau_ds,
-                noises, outs, self.done, self.codes)  # fmt: skip
 
     def take(self) -> int:
         """This thread: hand each member its chunk; the steps taken."""
@@ -350,13 +361,10 @@ class _Group:
         steps = 0
         for i in active:
             m = self.members[i]
-            m.take(self.outs[i], int(self.done[i]), Stop(int(self.codes[i])), self.states[i], share)
+            m.take(int(self.done[i]), Stop(int(self.codes[i])), self.states[i], share)
             steps += int(self.done[i])
+        self.k0 = -1
         return steps
-
-
-_IDLE = (np.empty((0, 7)), np.empty((0, 2)), np.empty((0, 5)), np.empty((0, WIDTH)))
-"""The inputs of a member that no longer steps (its rows are not touched)."""
 
 
 def simulate_population(
@@ -404,7 +412,7 @@ def _run_groups(
     if threads <= 1 or len(ready) <= 1:
         while ready and interrupt() is None:
             for g in ready:
-                if not g.chunk:
+                if g.k0 < 0:
                     g.prepare()
                 g.step()
                 _advance(g, bar)
@@ -413,7 +421,7 @@ def _run_groups(
     with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="wmr-step") as pool:
         futures: dict[Future[None], _Group] = {}
         for g in ready:
-            if not g.chunk:
+            if g.k0 < 0:
                 g.prepare()
             futures[pool.submit(g.step)] = g
         while futures:
@@ -430,7 +438,6 @@ def _run_groups(
 
 def _advance(g: _Group, bar: Any) -> None:
     steps = g.take()
-    g.chunk = ()
     if bar is not None:
         bar.update(steps)
 
@@ -468,9 +475,6 @@ def simulate(
     return simulate_population([member], progress=progress, label=plant.name)[0]
 
 
-_NO_NOISE = np.zeros((CHUNK, 5))
-
-
 def _progress_bar(progress: bool | None, total: int, desc: str) -> Any:
     if progress is False:
         return None
@@ -480,27 +484,32 @@ def _progress_bar(progress: bool | None, total: int, desc: str) -> Any:
                 desc=desc, leave=False)  # fmt: skip
 
 
-def _reference_sampler(
-    reference: Reference, control_dt: float, use_kernel: bool
-) -> Callable[[int, int], Array]:
-    """``(k0, n) -> (n, 7)`` reference samples at ``(k0 + i) control_dt``: compiled for the
-    built-in paths (the same functions as ``sample_tuple``) with ``use_kernel``, else
+def _reference_source(
+    reference: Reference, control_dt: float, n_steps: int, compiled: bool, use_kernel: bool
+) -> tuple[Any, Callable[[int, int], Array] | None]:
+    """Who samples the reference: ``(source, None)`` where the compiled step loop does (a
+    built-in path's table for the whole run), else ``(Sampled(), sampler)`` with
+    ``sampler(k0, n)`` the ``(n, 7)`` samples at ``(k0 + i) control_dt``: compiled for the
+    built-in paths with ``use_kernel`` (the same functions as ``sample_tuple``), else
     ``sample_tuple``."""
-    if use_kernel and getattr(reference, "compilable", False):
+    if (compiled or use_kernel) and getattr(reference, "compilable", False):
+        table = reference.compiled(n_steps * control_dt)  # type: ignore[attr-defined]
+        if compiled:
+            return table, None
         block = kernel.reference_sampler()
 
         def compiled_block(k0: int, n: int) -> Array:
             out = np.empty((n, 7))
-            block(*reference.compiled_args((k0 + n) * control_dt), k0, control_dt, out)  # type: ignore[attr-defined]
+            block(table, k0, control_dt, out)
             return out
 
-        return compiled_block
+        return Sampled(), compiled_block
     sample = getattr(reference, "sample_tuple", None) or _tuple_sampler(reference)
 
     def python_block(k0: int, n: int) -> Array:
         return np.array([sample((k0 + i) * control_dt) for i in range(n)], np.float64).reshape(n, 7)
 
-    return python_block
+    return Sampled(), python_block
 
 
 def _tuple_sampler(reference: Reference) -> Callable[[float], Sequence[float]]:
@@ -511,16 +520,24 @@ def _tuple_sampler(reference: Reference) -> Callable[[float], Sequence[float]]:
     return sample
 
 
-def _disturbance_sampler(
-    disturbance: Disturbance, control_dt: float, dt: float, substeps: int, use_kernel: bool
-) -> Callable[[int, int], Array]:
-    """``(k0, n) -> (n substeps, 2)``: ``tau_d`` at every physics step of control steps
-    ``k0 .. k0 + n - 1``, at the times the loop forms them (``t = k control_dt``, then
-    ``t + i dt`` within the period). Compiled for a disturbance of closed-form terms
-    (:func:`~wmr_mujoco.disturbances.table`: the same function as their ``__call__``), else
-    one Python call per physics step (and without ``use_kernel``)."""
-    tab = table(disturbance) if use_kernel else None
+def _disturbance_source(
+    disturbance: Disturbance,
+    control_dt: float,
+    dt: float,
+    substeps: int,
+    compiled: bool,
+    use_kernel: bool,
+) -> tuple[Any, Callable[[int, int], Array] | None]:
+    """Who samples ``tau_d``: ``(table, None)`` where the compiled step loop does (closed-form
+    terms, :func:`~wmr_mujoco.disturbances.table`: the same function as their
+    ``__call__``), else ``(Sampled(), sampler)`` with ``sampler(k0, n)`` the
+    ``(n substeps, 2)`` values at every physics step of control steps ``k0 .. k0 + n - 1``,
+    at the times the loop forms them (``t = k control_dt``, then ``t + i dt`` within the
+    period): compiled for a table with ``use_kernel``, else one Python call per step."""
+    tab = table(disturbance) if compiled or use_kernel else None
     if tab is not None:
+        if compiled:
+            return tab, None
         block = kernel.compiled(table_block)
 
         def compiled_block(k0: int, n: int) -> Array:
@@ -528,7 +545,7 @@ def _disturbance_sampler(
             block(tab, k0, control_dt, dt, substeps, out)
             return out
 
-        return compiled_block
+        return Sampled(), compiled_block
 
     def python_block(k0: int, n: int) -> Array:
         if substeps == 1:
@@ -538,4 +555,4 @@ def _disturbance_sampler(
                       for k in range(k0, k0 + n) for i in range(substeps)]  # fmt: skip
         return np.array(values, dtype=np.float64).reshape(n * substeps, 2)
 
-    return python_block
+    return Sampled(), python_block

@@ -72,6 +72,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from wmr_mujoco.analysis.figures import stacked_figure
+from wmr_mujoco.analysis.rolling import SLIP_THRESHOLD, wheel_slip
 from wmr_mujoco.config import Scenario, from_table
 from wmr_mujoco.laws.dynamics import Coefficients, acceleration, e1
 from wmr_mujoco.laws.dynamics import uncertainty as eq17_uncertainty
@@ -103,12 +104,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-SLIP_THRESHOLD = 1e-3
-"""Longitudinal wheel slip (m/s) above which a step counts as not rolling.
-
-While rolling, the logged slip of the ideal wheel stays below about 2e-4 m/s; a spinning
-wheel slips by up to 1.5 m/s (measured on the paper scenarios)."""
 
 VALIDITY_WINDOW_S = 1.0
 """Length (s) of the open-loop windows of the validity report."""
@@ -224,22 +219,6 @@ def logged_run(log_or_path: Log | str | os.PathLike[str]) -> LoggedRun:
 
 
 # --------------------------------------------------------------------------- (a) residual
-def wheel_slip(sig: Mapping[str, Array], params: RobotParams) -> Array:
-    """Longitudinal slip of each driven wheel, ``r omega - (u +- b w)`` (m/s), shape ``(N, 2)``.
-
-    Zero while the wheel rolls (the constraint behind eq. 1 and ``B`` of eq. 2); right
-    wheel ``+ b w``, left ``- b w``.
-    """
-    v, ws = sig["v"], sig["wheel_speed"]
-    return np.stack(
-        [
-            params.r * ws[:, 0] - (v[:, 0] + params.b * v[:, 1]),
-            params.r * ws[:, 1] - (v[:, 0] - params.b * v[:, 1]),
-        ],
-        axis=1,
-    )
-
-
 def _stats(residual: Array, measured: Array) -> dict[str, Any]:
     """RMS, max |.| and normalised RMS per channel of ``(n, 2)`` arrays."""
     if len(residual) == 0:

@@ -334,6 +334,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from wmr_mujoco.analysis.identify import IdentifyError, parse_params, parse_window
+    from wmr_mujoco.analysis.identify_report import identify_log
+
+    try:
+        params, window = parse_params(args.params), parse_window(args.window)
+        log = readable_log(args.log)
+        identify_log(log, args.out, params=params, window=window, echo=True)
+    except IdentifyError as exc:
+        raise UserError(str(exc)) from None
+    return EXIT_OK
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
     from wmr_mujoco.sweep import BatchOptions, run_batch
 
@@ -350,6 +363,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         save_logs=args.save_logs,
         plant=args.plant,
         echo=True,
+        identify=args.identify,
         **({} if args.max_runs is None else {"max_runs": args.max_runs}),
     )
     # One process at a time in a batch folder: run_batch's store holds it (and removes a
@@ -479,6 +493,7 @@ COMMANDS = {
     "batch": cmd_batch,
     "tune": cmd_tune,
     "compare": cmd_compare,
+    "identify": cmd_identify,
     "plot": cmd_plot,
     "recover": cmd_recover,
     "reproduce": cmd_reproduce,
@@ -504,6 +519,7 @@ IMPORTS: dict[str, tuple[str, ...]] = {
     "batch": ("wmr_mujoco.sweep",),
     "tune": ("wmr_mujoco.sweep.space", "wmr_mujoco.sweep.tune"),
     "compare": ("wmr_mujoco.analysis.compare",),
+    "identify": ("wmr_mujoco.analysis.identify", "wmr_mujoco.analysis.identify_report"),
     "plot": ("wmr_mujoco.analysis.figures",),
     "recover": (
         "wmr_mujoco.recording",

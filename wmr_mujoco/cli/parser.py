@@ -74,6 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-logs", action="store_true", help="write one MCAP log per run")
     p.add_argument("--plant", choices=("mujoco", "analytic"), help="override sim.plant")
     p.add_argument(
+        "--identify",
+        action="store_true",
+        help="add the plant's m, I and d identified from each run (as wmr identify) to its row",
+    )
+    p.add_argument(
         "--max-runs",
         type=int,
         default=None,
@@ -151,6 +156,30 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="compare a logged run with the analytic models")
     p.add_argument("log", help="RUN.mcap")
     p.add_argument("--out", default=None, help="output folder (default: next to the log)")
+
+    p = sub.add_parser(
+        "identify",
+        help="estimate the plant's m, I and d from a log, with 95 % intervals",
+        description="Fit eq. 2 to the logged wheel torques and motion by least squares: the "
+        "plant's mass m, yaw inertia I about P0 and centre-of-mass offset d (optionally wheel "
+        "damping and a torque bias), each with a 95 % interval, beside the logged truth and "
+        "the controller's adaptive d_hat. Writes identify.json, identify.md and figures.",
+    )
+    p.add_argument("log", help="RUN.mcap")
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="m,I,d,...",
+        help="what to estimate, of m, I, d, damping, bias (default m,I,d); the rest are held "
+        "at the logged scenario's values",
+    )
+    p.add_argument(
+        "--window",
+        default=None,
+        metavar="T0:T1",
+        help="the part of the log to fit, in s (default: all of it; 10: or :30 leave one end)",
+    )
+    p.add_argument("--out", default=None, help="output folder (default: identify/ next to the log)")
 
     p = sub.add_parser("plot", help="the paper's figures from a log")
     p.add_argument("log", help="RUN.mcap")

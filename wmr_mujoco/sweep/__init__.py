@@ -43,6 +43,7 @@ from wmr_mujoco.names import PlantName
 from wmr_mujoco.outputs import default_out_dir, prepare_dir
 from wmr_mujoco.plotter import Plotter
 from wmr_mujoco.sweep.executors import (
+    IDENTIFY_JOB,
     Job,
     SchedulerLostError,
     connect,
@@ -99,6 +100,8 @@ class BatchOptions:
         echo: print what is planned (stderr) and what was done (stdout), as ``wmr batch``.
         max_runs: the most runs the plan may have (``--max-runs``); a larger one is refused
             before anything is drawn or checked.
+        identify: add to each run's row the plant's ``m``, ``I`` and ``d`` identified from
+            its signals (``docs/identify.md#batch``), and draw them.
     """
 
     scenario: str | Path
@@ -117,6 +120,7 @@ class BatchOptions:
     progress: bool | None = None
     echo: bool = False
     max_runs: int = MAX_RUNS
+    identify: bool = False
 
     def __post_init__(self) -> None:
         # Values, not views of a caller's lists: the options stay what they were.
@@ -168,13 +172,16 @@ def run_batch(
     """Plan, validate and run the batch of ``options``; write its outputs.
 
     ``job`` runs one plan (:func:`~wmr_mujoco.sweep.executors.run_job`, which calls
-    :func:`wmr_mujoco.runner.run`); it is a parameter so that tests can inject faults.
+    :func:`wmr_mujoco.runner.run`; with ``identify``, ``IDENTIFY_JOB``); it is a parameter
+    so that tests can inject faults.
     ``plotter``: a :class:`~wmr_mujoco.plotter.Plotter` the caller started earlier (and
     ends); without one the batch starts its own.
     Raises :class:`ScenarioError` for bad input before anything is created, and
     :class:`~wmr_mujoco.outputs.OutputError` for a folder that cannot be written or that
     another batch holds; a folder made for the batch is removed again then.
     """
+    if options.identify and job is run_job:
+        job = IDENTIFY_JOB
     sets = [*options.sets, *([f"sim.plant={options.plant}"] if options.plant else [])]
     base = load(str(options.scenario), sets)
     specs = [parse_vary(v, max_runs=options.max_runs) for v in options.vary]

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 import os
 import shutil
@@ -35,6 +36,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco import runner
+from wmr_mujoco.analysis.identify import batch_entries, quadrature_of
 from wmr_mujoco.config import Scenario, ScenarioError
 from wmr_mujoco.interrupts import child_signals, forking, mp_context
 from wmr_mujoco.sweep.plan import RunPlan
@@ -96,6 +98,19 @@ def run_job(
         "interrupted" if result.interrupted else "diverged" if result.diverged else "ok"
     )
     return RunResult(status, summary={**outcome.summary, **extra})
+
+
+def measure_identify(plan: RunPlan, outcome: runner.RunOutcome) -> Mapping[str, Any]:
+    """``wmr batch --identify``: the plant's ``m``, ``I`` and ``d`` identified from the
+    finished run's signals (:func:`wmr_mujoco.analysis.identify.batch_entries`)."""
+    scn = plan.scenario
+    quadrature = quadrature_of(outcome.result.plant, scn.sim.substeps())
+    return batch_entries(outcome.result.signals, scn.robot, scn.sim.control_dt,
+                         quadrature=quadrature)  # fmt: skip
+
+
+#: The job of ``wmr batch --identify``: :func:`run_job` plus :func:`measure_identify`.
+IDENTIFY_JOB: Job = functools.partial(run_job, measure=measure_identify)
 
 
 def warm_up(scn: Scenario) -> None:

@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
+from wmr_mujoco.analysis.identify import PLOT_METRICS as IDENTIFY_METRICS
 from wmr_mujoco.outputs import write_json
 from wmr_mujoco.plotter import FigureSpec, Plotter, Row, draw_all, finite_number
 from wmr_mujoco.sweep.plan import VarySpec
@@ -111,7 +112,8 @@ def summarize_batch(
 
 # --------------------------------------------------------------------------- figures
 def figures(rows: Sequence[Row], specs: Sequence[VarySpec], out: Path) -> list[FigureSpec]:
-    """The figures of a batch (module docstring), one per metric of :data:`PLOT_METRICS`."""
+    """The figures of a batch (module docstring), one per metric of :data:`PLOT_METRICS`,
+    and of the identification's (``wmr batch --identify``) when the rows hold them."""
     keys = tuple(s.key for s in specs)
     grid_only = not any(s.monte_carlo for s in specs)
     if grid_only and len(keys) == 2:
@@ -120,9 +122,11 @@ def figures(rows: Sequence[Row], specs: Sequence[VarySpec], out: Path) -> list[F
         kind = "line" if grid_only else "scatter"
     else:
         kind = "scatter"
+    held = {k for r in rows for k, v in r.items() if v is not None}
+    metrics = [*PLOT_METRICS, *(m for m in IDENTIFY_METRICS if set(m[1]) <= held)]
     return [
         FigureSpec(kind, out / f"{kind}_{name}.png", keys, name, cols, unit, tuple(rows))
-        for name, cols, unit in PLOT_METRICS
+        for name, cols, unit in metrics
     ]
 
 

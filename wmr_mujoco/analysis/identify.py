@@ -133,9 +133,12 @@ an axle) moves the fitted response by less than this fraction of its RMS, once t
 parameters have made up for it, is not excited by the data: it is not identifiable from
 them, however narrow a statistical interval may come out."""
 
-MIN_PERIODS = 50
+MIN_PERIODS = 100
 """Fewest rolling control periods a window must hold for any estimate (below, the report
-says the window is too short for every parameter)."""
+says the window is too short for every parameter). Not a limit of the data, which in a
+simulation determine the parameters within a few periods, but of the interval: the
+residuals stay correlated over tens to hundreds of periods (the Newey-West bandwidth of
+the paper's runs), which fewer periods cannot measure."""
 
 PLOT_METRICS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("identify_condition_number", ("identify_condition_number",), "1"),
@@ -166,6 +169,7 @@ class Estimate:
         adaptive: the controller's own estimate at the window's end (``d_hat`` for ``d``).
         identified: the interval is finite and narrower than the resolution.
         note: why not, when not.
+        by_line: for ``d``, its value from ``c`` fitted on each line of eq. 2 alone.
     """
 
     name: str
@@ -180,6 +184,7 @@ class Estimate:
     adaptive: float | None
     identified: bool
     note: str = ""
+    by_line: dict[str, float] = field(default_factory=dict)
 
     @property
     def covered(self) -> bool | None:
@@ -207,6 +212,7 @@ class Estimate:
             "adaptive": self.adaptive,
             "identified": self.identified,
             "note": self.note,
+            **({"by_line": self.by_line} if self.by_line else {}),
         }
 
 
@@ -502,18 +508,24 @@ it weights the line: a line the run barely drives (the moment line of a run that
 turns, whose torques differ by rounding) is not made to dominate by its tiny residual."""
 
 
-def _fit(x: Array, y: Array, chars: Array, b: float) -> _Fit:
+def _force_scale(y: Array, b: float) -> float:
+    """The RMS of the response in force units (the moment line divided by ``b``), N."""
+    scale = float(np.sqrt(np.mean(y[:, 0] ** 2 + (y[:, 1] / b) ** 2)))
+    return scale if scale > 0 else 1.0
+
+
+def _fit(x: Array, y: Array, chars: Array, b: float, force_scale: float | None = None) -> _Fit:
     """Weighted least squares of ``y (n, 2) ~ x (n, 2, p)`` with HAC and OLS covariances.
 
     ``chars`` ``(p,)`` are the parameters' characteristic sizes and ``b`` the half axle
     (m): the excitation measures (condition number, :func:`_excitation`) look at the
     response in force units (the moment line divided by ``b``) relative to its RMS, and at
-    each parameter changed by its characteristic size.
+    each parameter changed by its characteristic size; ``force_scale`` (default: of ``y``)
+    is that RMS.
     """
     n, _, p = x.shape
     to_force = np.array([1.0, 1.0 / b])
-    force_scale = float(np.sqrt(np.mean(np.sum((y * to_force) ** 2, axis=1))))
-    force_scale = force_scale if force_scale > 0 else 1.0
+    force_scale = force_scale or _force_scale(y, b)
     floor = RESIDUAL_FLOOR * force_scale / to_force
     weights = to_force / force_scale  # first both lines in force units, then
     for _ in range(2):  # each line divided by its residual RMS
@@ -565,14 +577,28 @@ def _excitation(a: Array) -> tuple[float, Array]:
     return condition, np.where(blind, 0.0, 1.0 / np.sqrt(np.maximum(diag, 1e-300)))
 
 
-def _line_coriolis(x: Array, y: Array, unknowns: list[str], line: int) -> float:
-    """``c`` fitted on one line alone (the columns that line holds)."""
-    a = x[:, line, :]
-    keep = [i for i, name in enumerate(unknowns) if np.any(a[:, i] != 0)]
-    if "c" not in [unknowns[i] for i in keep]:
-        return math.nan
-    theta, *_ = np.linalg.lstsq(a[:, keep], y[:, line], rcond=None)
-    return float(theta[[unknowns[i] for i in keep].index("c")])
+LINES = ("force_line", "moment_line")
+
+
+def _line_fits(
+    x: Array, y: Array, chars: Array, b: float, unknowns: Sequence[str]
+) -> dict[str, tuple[float, float]]:
+    """``c`` fitted on each line of eq. 2 alone, ``{line: (c, se)}`` (kg m), for the lines
+    whose own data excite ``c``: under eq. 2 both estimate the same ``c``."""
+    out: dict[str, tuple[float, float]] = {}
+    for line, name in enumerate(LINES):
+        cols = [i for i in range(x.shape[2]) if np.any(x[:, line, i] != 0)]
+        if unknowns.index("c") not in cols:
+            continue
+        xl, yl = np.zeros((*x.shape[:2], len(cols))), np.zeros_like(y)
+        xl[:, line], yl[:, line] = x[:, line][:, cols], y[:, line]
+        # Excited or not relative to the whole response: a line the run barely drives
+        # (the moment line of a straight run) holds no c, however it fits its own rounding.
+        fit = _fit(xl, yl, chars[cols], b, _force_scale(y, b))
+        k = cols.index(unknowns.index("c"))
+        if fit.excitation[k] >= MIN_EXCITATION and not fit.singular[k]:
+            out[name] = (float(fit.theta[k]), math.sqrt(max(float(fit.cov[k, k]), 0.0)))
+    return out
 
 
 # --------------------------------------------------------------------------- the result
@@ -597,8 +623,10 @@ def _estimate(
     robot: RobotParams,
     truth: Mapping[str, tuple[float, float, float]],
     adaptive_d: float | None,
+    lines: Mapping[str, tuple[float, float]],
 ) -> Estimate:
-    """The estimate of one parameter from the fit: ``d`` by the delta method from ``c``."""
+    """The estimate of one parameter from the fit: ``d`` by the delta method from ``c``,
+    its interval the hull of the joint one and those of ``c`` fitted on each line alone."""
     index = {u: i for i, u in enumerate(unknowns)}
     grad = np.zeros(len(unknowns))
     if name == "d":
@@ -619,6 +647,15 @@ def _estimate(
     else:
         v_hac, v_ols = float(grad @ fit.cov @ grad), float(grad @ fit.cov_ols @ grad)
     se, se_ols = math.sqrt(max(v_hac, 0.0)), math.sqrt(max(v_ols, 0.0))
+    low, high = value - Z95 * se, value + Z95 * se
+    by_line: dict[str, float] = {}
+    if name == "d" and math.isfinite(se):
+        m_c = 1.0 / grad[index["c"]]
+        for line, (c_line, se_line) in lines.items():
+            by_line[line] = c_line / m_c
+            low = min(low, (c_line - Z95 * se_line) / m_c)
+            high = max(high, (c_line + Z95 * se_line) / m_c)
+    half = 0.5 * (high - low)
     spec = SPECS[name]
     resolution = spec.resolution * (abs(value) if spec.relative else 1.0)
     limit = f"{spec.resolution:.0%}" if spec.relative else f"{spec.resolution:g} {spec.unit}"
@@ -627,10 +664,14 @@ def _estimate(
         what = "the data do not excite it" if excitation < MIN_EXCITATION * 1e-3 else "weakly"
         reason = (f"not identifiable: {what} (excitation {excitation:.2g} < "
                   f"{MIN_EXCITATION:g}, condition number {fit.condition:.3g})")  # fmt: skip
+        # Whatever the fit put there is rounding fitted to rounding: no estimate at all.
+        value = low = high = math.nan
+        se = se_ols = math.inf
+        by_line = {}
     elif not math.isfinite(se):
         reason = "not identifiable: not determined by the data"
-    elif Z95 * se > resolution:
-        reason = f"not identified: 95 % half-width {Z95 * se:.3g} {spec.unit} exceeds {limit}"
+    elif half > resolution:
+        reason = f"not identified: 95 % half-width {half:.3g} {spec.unit} exceeds {limit}"
     else:
         reason = ""
     tr = truth.get(name)
@@ -640,9 +681,10 @@ def _estimate(
     if tr is not None and tr[2] - tr[1] > 1e-9 * max(1.0, abs(tr[0])):
         changes = f"the logged truth changes within the window ({tr[1]:.4g} to {tr[2]:.4g})"
     return Estimate(
-        name, spec.unit, value, value - Z95 * se, value + Z95 * se, se, se_ols,
+        name, spec.unit, value, low, high, se, se_ols,
         None if tr is None else tr[0], None if tr is None else (tr[1], tr[2]),
         adaptive_d if name == "d" else None, not reason, "; ".join(filter(None, (reason, changes))),
+        by_line,
     )  # fmt: skip
 
 
@@ -690,12 +732,9 @@ def identify(
     if n < max(MIN_PERIODS, len(unknowns) + 1):
         return _too_short(names, held, truth, adaptive_d, span, n, data)
     fit = _fit(x, y, chars, robot.b)
-    estimates = {name: _estimate(name, fit, unknowns, held, robot, truth, adaptive_d)
+    lines = _line_fits(x, y, chars, robot.b, unknowns) if "c" in unknowns else {}
+    estimates = {name: _estimate(name, fit, unknowns, held, robot, truth, adaptive_d, lines)
                  for name in names}  # fmt: skip
-    check = None
-    if "c" in unknowns and "bias_right" not in unknowns:
-        check = {"force_line": _line_coriolis(x, y, unknowns, 0),
-                 "moment_line": _line_coriolis(x, y, unknowns, 1)}  # fmt: skip
     fitted = y - fit.residual
     return Identification(
         window=span,
@@ -709,7 +748,7 @@ def identify(
         bandwidth=fit.lag,
         residual_rms=tuple(np.sqrt(np.mean(fit.residual**2, axis=0)).tolist()),
         response_rms=tuple(np.sqrt(np.mean(y**2, axis=0)).tolist()),
-        coriolis_check=check,
+        coriolis_check={line: c for line, (c, _) in lines.items()} or None,
         series={"t": data.t, "measured": y, "fitted": fitted},
     )
 

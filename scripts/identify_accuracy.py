@@ -76,8 +76,8 @@ def measure_both(plan: RunPlan, outcome: runner.RunOutcome) -> Mapping[str, Any]
     if sig is None or "identify_error" in out:
         return out
     scn = plan.scenario
-    ident = identify(sig, scn.robot, scn.sim.control_dt,
-                     quadrature=quadrature_of(outcome.result.plant, scn.sim.substeps()))  # fmt: skip
+    q = quadrature_of(outcome.result.plant, scn.sim.substeps())
+    ident = identify(sig, scn.robot, scn.sim.control_dt, quadrature=q)
     for name, e in ident.estimates.items():
         if e.truth is not None:
             out[f"ols_{name}_covered"] = abs(e.estimate - e.truth) <= Z95 * e.se_ols
@@ -133,8 +133,12 @@ def main(argv: list[str] | None = None) -> int:
     straight = ["reference.kind=line", "reference.start=[0.0, 0.0]", "reference.heading=0.0",
                 "sim.duration=10"]  # fmt: skip
     print(line("  paper-nominal on a straight line", run_and_identify("paper-nominal", straight)))
-    print(line("  paper-disturbance, 40 ms", run_and_identify("paper-disturbance",
-                                                             ["sim.duration=12"], (10.0, 10.04))))
+    print(
+        line(
+            "  paper-disturbance, 40 ms",
+            run_and_identify("paper-disturbance", ["sim.duration=12"], (10.0, 10.04)),
+        )
+    )
     if not args.skip_sweep:
         sweep(args.samples, args.duration, args.plant, args.workers)
     return 0

@@ -13,6 +13,8 @@
    (``wmr batch paper-disturbance --identify``, the same engine): the largest errors and
    how often the 95 % intervals hold the truth, for the Newey-West (HAC) intervals the
    report gives and for ordinary least-squares ones.
+5. With ``mujoco[sysid]``: the refinement on the MuJoCo model of the paper runs' logs and
+   of the payload-drop windows (``wmr identify RUN.mcap``).
 
 Deterministic (same scenario, same numbers); nothing here times anything.
 """
@@ -31,7 +33,9 @@ from typing import Any
 import numpy as np
 
 from wmr_mujoco import config, runner
+from wmr_mujoco.analysis import identify_sysid
 from wmr_mujoco.analysis.identify import Z95, Identification, identify, quadrature_of
+from wmr_mujoco.analysis.identify_report import identify_log
 from wmr_mujoco.sweep import BatchOptions, RunPlan, run_batch
 from wmr_mujoco.sweep.executors import measure_identify, run_job
 
@@ -114,6 +118,26 @@ def sweep(samples: int, duration: float, plant: str, workers: int | None) -> Non
               f"|error| / se_HAC median {np.median(z):.2g}, max {np.max(z):.2g}")  # fmt: skip
 
 
+def refinement() -> None:
+    print("\n5. refinement with mujoco.sysid on the logs' MuJoCo model")
+    if identify_sysid.SYSID is None:
+        print("    " + identify_sysid.UNAVAILABLE)
+        return
+    cases = [("paper-disturbance", None), ("paper-uncertain", None),
+             ("payload-drop", (1.0, 29.9)), ("payload-drop", (30.5, 60.0))]  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (name, window) in enumerate(cases):
+            out = Path(tmp) / f"{i}"
+            runner.run(config.load(name), out, log=True, progress=False)
+            report = identify_log(out / "run.mcap", out / "id", window=window or (None, None))
+            ref = report["refinement"]
+            print(f"  {name} {window or ''}: {ref['line']}")
+            for key, e in ref["estimates"].items():
+                lin, half = report[key]["error"], 0.5 * (e["ci95"][1] - e["ci95"][0])
+                print(f"    {key}: error {e['error']:+.2e} (linear {lin:+.2e}), 95 % "
+                      f"+-{half:.1e}, covered {e['covered']}")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=20)
@@ -141,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not args.skip_sweep:
         sweep(args.samples, args.duration, args.plant, args.workers)
+    refinement()
     return 0
 
 

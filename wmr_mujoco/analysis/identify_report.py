@@ -42,19 +42,14 @@ from wmr_mujoco.analysis.identify import (
     identify,
     quadrature_of,
 )
+from wmr_mujoco.analysis.identify_sysid import Refinement, refine
 from wmr_mujoco.outputs import OutputError, made_whole, prepare_dir, write_json
-from wmr_mujoco.recording import LogError
+from wmr_mujoco.recording import LogError, load
 
-__all__ = ["FIGURES", "REFINEMENT_UNAVAILABLE", "identify_log", "identify_run"]
+__all__ = ["FIGURES", "identify_log", "identify_run"]
 
 FIGURES: tuple[str, ...] = ("identify_fit.png", "identify_estimates.png", "identify_d_hat.png")
 """The figures :func:`identify_log` writes, in order."""
-
-REFINEMENT_UNAVAILABLE = (
-    "refinement with mujoco.sysid: not run (the optional extra is not installed: "
-    "pip install 'wmr-mujoco[sysid]'); the linear fit of eq. 2 alone"
-)
-"""The one line of the report when ``mujoco[sysid]`` is missing."""
 
 _DPI = 120
 
@@ -73,7 +68,7 @@ def identify_run(
     """
     missing = sorted({"v", "tau", "tau_d", "wheel_speed"} & set(_missing(run)))
     if missing:
-        raise IdentifyError(f"{run.path}: the log holds no {', '.join(missing)} "
+        raise IdentifyError(f"the log holds no {', '.join(missing)} "
                             "(written by an older wmr-mujoco?)")  # fmt: skip
     quadrature = quadrature_of(run.plant, run.substeps)
     return identify(run.signals, run.params, run.control_dt, params=params, window=window,
@@ -92,6 +87,7 @@ def identify_log(
     *,
     params: Iterable[str] = DEFAULT_PARAMS,
     window: tuple[float | None, float | None] = (None, None),
+    refinement: bool = True,
     echo: bool = False,
 ) -> dict[str, Any]:
     """Identify the plant of the log at ``path`` and write the report (module docstring).
@@ -101,6 +97,8 @@ def identify_log(
         out_dir: the report's folder (default: ``identify/`` beside the log), created.
         params: the parameters to estimate (:data:`~wmr_mujoco.analysis.identify.PARAMETERS`).
         window: ``(t0, t1)`` (s), either end ``None`` for the log's.
+        refinement: refine ``m``, ``I``, ``d`` with ``mujoco.sysid`` on the log's MuJoCo
+            model (:mod:`~wmr_mujoco.analysis.identify_sysid`) when it can.
         echo: print the table and where the report is.
 
     Returns:
@@ -112,14 +110,23 @@ def identify_log(
         OutputError: ``out_dir`` cannot be written.
     """
     try:
-        run = logged_run(path)
+        log = load(path)
+        run = logged_run(log)
     except LogError:
         raise
-    except ValueError as exc:  # a log that does not explain itself
+    except ValueError as exc:  # a log that does not explain itself (names the file)
         raise IdentifyError(str(exc)) from None
-    ident = identify_run(run, params=params, window=window)
+    try:
+        ident = identify_run(run, params=params, window=window)
+    except IdentifyError as exc:
+        raise IdentifyError(f"{run.path}: {exc}") from None
     out = prepare_dir(out_dir if out_dir is not None else Path(run.path).parent / "identify")
-    report = _report(run, ident)
+    if refinement:
+        xml = log.attachments.get("model.xml")
+        refined = refine(run, ident, None if xml is None else xml.decode("utf-8"))
+    else:
+        refined = Refinement("refinement with mujoco.sysid: not asked for (--no-refine)", {})
+    report = _report(run, ident, refined)
     figures = {
         "identify_fit.png": lambda: _plot_fit(ident, run.scenario.name),
         "identify_estimates.png": lambda: _plot_estimates(ident, run.scenario.name),
@@ -132,13 +139,15 @@ def identify_log(
     if echo:
         print(_table(report))
         print(report["excitation"]["line"])
-        print(report["refinement"])
+        print(report["refinement"]["line"])
+        if refined.estimates:
+            print(_table(report, refined=True))
         print(f"outputs in {out}/")
     return report
 
 
 # --------------------------------------------------------------------------- the report
-def _report(run: LoggedRun, ident: Identification) -> dict[str, Any]:
+def _report(run: LoggedRun, ident: Identification, refined: Refinement) -> dict[str, Any]:
     body = ident.as_dict()
     names = list(ident.estimates)
     line = (
@@ -177,7 +186,7 @@ def _report(run: LoggedRun, ident: Identification) -> dict[str, Any]:
             "one control period, slipping periods left out; 95 % intervals from a "
             "Newey-West covariance (Andrews AR(1) bandwidth)"
         ),
-        "refinement": REFINEMENT_UNAVAILABLE,
+        "refinement": refined.as_dict(),
         "figures": list(FIGURES),
     }
 
@@ -192,25 +201,33 @@ def _fmt(x: Any, digits: int = 6) -> str:
     return str(x)
 
 
-def _rows(report: Mapping[str, Any]) -> list[list[str]]:
-    head = ["parameter", "estimate", "95 % interval", "truth", "error", "covered",
-            "adaptive", "identified"]  # fmt: skip
+def _rows(report: Mapping[str, Any], *, refined: bool = False) -> list[list[str]]:
+    """The table of the linear fit, or (``refined``) of the refinement."""
+    head = ["parameter", "estimate", "95 % interval", "truth", "error", "covered"]
+    head += [] if refined else ["adaptive", "identified"]
     rows = [head]
+    source = report["refinement"]["estimates"] if refined else report
     for p in PARAMETERS:
-        e = report.get(p.name)
+        e = source.get(p.name)
         if e is None:
             continue
         low, high = e["ci95"]
-        rows.append([
-            f"{p.name} ({p.unit})", _fmt(e["estimate"]), f"[{_fmt(low)}, {_fmt(high)}]",
-            _fmt(e["truth"]), _fmt(e["error"], 3), _fmt(e["covered"]), _fmt(e["adaptive"], 4),
-            "yes" if e["identified"] else f"no: {e['note']}",
-        ])  # fmt: skip
+        digits = 10 if refined else 6
+        row = [f"{p.name} ({p.unit})", _fmt(e["estimate"], digits),
+               f"[{_fmt(low, digits)}, {_fmt(high, digits)}]", _fmt(e["truth"]),
+               _fmt(e["error"], 3), _fmt(e["covered"])]  # fmt: skip
+        if not refined:
+            row += [_fmt(e["adaptive"], 4), "yes" if e["identified"] else f"no: {e['note']}"]
+        rows.append(row)
     return rows
 
 
-def _table(report: Mapping[str, Any]) -> str:
-    rows = _rows(report)
+def _table(report: Mapping[str, Any], *, refined: bool = False) -> str:
+    rows = _rows(report, refined=refined)
+    if refined:
+        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+        return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True))
+                         for r in rows)  # fmt: skip
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     lines = ["  ".join([*(c.ljust(w) for c, w in zip(r, widths, strict=False)), r[-1]])
              for r in rows]  # fmt: skip
@@ -243,12 +260,21 @@ def _markdown(report: Mapping[str, Any]) -> str:
         f"- Held at the scenario's values: {_fmt(report['held']) if report['held'] else 'none'}.",
         f"- Method: {report['method']}; HAC bandwidth {report['hac_bandwidth_periods']} "
         "periods (`docs/identify.md`).",
-        f"- {report['refinement']}.",
+        f"- {report['refinement']['line']}.",
+        *_refined_markdown(report),
         "",
         *(f"![{name}]({name})" for name in report["figures"]),
         "",
     ]
     return "\n".join(out)
+
+
+def _refined_markdown(report: Mapping[str, Any]) -> list[str]:
+    if not report["refinement"]["ran"]:
+        return []
+    rows = _rows(report, refined=True)
+    return ["", "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0]),
+            *("| " + " | ".join(r) + " |" for r in rows[1:])]  # fmt: skip
 
 
 # --------------------------------------------------------------------------- figures

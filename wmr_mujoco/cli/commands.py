@@ -341,7 +341,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     try:
         params, window = parse_params(args.params), parse_window(args.window)
         log = readable_log(args.log)
-        identify_log(log, args.out, params=params, window=window, echo=True)
+        identify_log(log, args.out, params=params, window=window,
+                     refinement=not args.no_refine, echo=True)  # fmt: skip
     except IdentifyError as exc:
         raise UserError(str(exc)) from None
     return EXIT_OK
@@ -519,7 +520,11 @@ IMPORTS: dict[str, tuple[str, ...]] = {
     "batch": ("wmr_mujoco.sweep",),
     "tune": ("wmr_mujoco.sweep.space", "wmr_mujoco.sweep.tune"),
     "compare": ("wmr_mujoco.analysis.compare",),
-    "identify": ("wmr_mujoco.analysis.identify", "wmr_mujoco.analysis.identify_report"),
+    "identify": (
+        "wmr_mujoco.analysis.identify",
+        "wmr_mujoco.analysis.identify_report",
+        "wmr_mujoco.analysis.identify_sysid",
+    ),
     "plot": ("wmr_mujoco.analysis.figures",),
     "recover": (
         "wmr_mujoco.recording",

@@ -180,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="the part of the log to fit, in s (default: all of it; 10: or :30 leave one end)",
     )
     p.add_argument("--out", default=None, help="output folder (default: identify/ next to the log)")
+    p.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="skip the refinement with mujoco.sysid on the log's MuJoCo model",
+    )
 
     p = sub.add_parser("plot", help="the paper's figures from a log")
     p.add_argument("log", help="RUN.mcap")

@@ -44,12 +44,20 @@ SWEEP = ("robot.m_c=uniform(20,45)", "robot.I_c=uniform(10,25)", "robot.d=unifor
 
 
 def run_and_identify(
-    name: str, sets: list[str], window: tuple[float | None, float | None] = (None, None)
+    name: str,
+    sets: list[str],
+    window: tuple[float | None, float | None] = (None, None),
+    *,
+    other_quadrature: bool = False,
 ) -> Identification:
+    """Run ``name`` and identify its plant; with ``other_quadrature``, with the quadrature
+    the plant does not call for (to show why each plant has its own)."""
     scn = config.load(name, sets)
     out = runner.run(scn, log=False, progress=False)
     assert out.result.signals is not None
     q = quadrature_of(out.result.plant, scn.sim.substeps())
+    if other_quadrature:
+        q = "trapezoid" if q == "left" else "left"
     return identify(out.result.signals, scn.robot, scn.sim.control_dt, window=window,
                     quadrature=q)  # fmt: skip
 
@@ -112,8 +120,9 @@ def sweep(samples: int, duration: float, plant: str, workers: int | None) -> Non
         hac = np.mean([r[f"identify_{name}_covered"] == "1" for r in rows])
         ols = np.mean([r[f"ols_{name}_covered"] == "1" for r in rows])
         z = np.array([abs(float(r[f"hac_{name}_z"])) for r in rows])
-        big = np.max(np.abs(err / truth)) if TARGETS[name][1] else np.max(np.abs(err))
-        shown = f"{big:.2e} rel" if TARGETS[name][1] else f"{big * 1e3:.4f} mm"
+        rel = err / truth if TARGETS[name][1] else err * 1e3
+        unit = "rel" if TARGETS[name][1] else "mm"
+        shown = f"{np.max(np.abs(rel)):.2e} {unit} (from {np.min(rel):+.2e} to {np.max(rel):+.2e})"
         print(f"    {name}: largest error {shown}; 95 % coverage HAC {hac:.0%}, OLS {ols:.0%}; "
               f"|error| / se_HAC median {np.median(z):.2g}, max {np.max(z):.2g}")  # fmt: skip
 
@@ -150,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("paper-disturbance", "paper-uncertain"):
         for plant in ("mujoco", "analytic"):
             print(line(f"  {name} ({plant})", run_and_identify(name, [f"sim.plant={plant}"])))
+    print("   the same with the quadrature the plant does not call for (Method, docs/identify.md)")
+    for plant in ("mujoco", "analytic"):
+        other = run_and_identify("paper-disturbance", [f"sim.plant={plant}"], other_quadrature=True)
+        print(line(f"  paper-disturbance ({plant}, other quadrature)", other))
     print("2. payload-drop (the 20 kg payload released at 30 s)")
     for window in ((1.0, 29.9), (30.5, 60.0)):
         print(line("  payload-drop", run_and_identify("payload-drop", [], window)))

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from wmr_mujoco.analysis import identify as ident
+from wmr_mujoco.analysis.hac import andrews_bandwidth, newey_west
 from wmr_mujoco.analysis.identify import (
     MIN_PERIODS,
     IdentifyError,
@@ -176,7 +176,23 @@ def test_the_long_run_covariance_is_the_bartlett_sum() -> None:
     for k in range(1, lag + 1):
         gamma = g[k:].T @ g[:-k]
         want += (1 - k / (lag + 1)) * (gamma + gamma.T)
-    assert ident._long_run_covariance(g, lag) == pytest.approx(want, rel=1e-10)
+    assert newey_west(g, lag) == pytest.approx(want, rel=1e-10)
+
+
+def test_the_long_run_variance_of_an_ar1_series_is_found() -> None:
+    """AR(1) with coefficient 0.8 and unit innovations: long-run variance 1 / (1 - 0.8)^2 =
+    25, the variance 1 / (1 - 0.64) = 2.8 only."""
+    rng = np.random.default_rng(11)
+    e = rng.normal(size=200_000)
+    x = np.empty_like(e)
+    x[0] = e[0]
+    for k in range(1, len(e)):
+        x[k] = 0.8 * x[k - 1] + e[k]
+    g = x[:, None]
+    lag = andrews_bandwidth(g)
+    assert 20 < lag < 200
+    assert newey_west(g, lag)[0, 0] / len(x) == pytest.approx(25.0, rel=0.1)
+    assert newey_west(g, 0)[0, 0] / len(x) == pytest.approx(1 / 0.36, rel=0.05)
 
 
 def test_newey_west_intervals_cover_about_95_percent_where_ols_ones_do_not() -> None:

@@ -25,7 +25,8 @@ How, and why so (``docs/identify.md`` has the measurements):
 - **Weights**: the force and moment lines (N, N m) are each divided by the RMS of their
   residual in a first, unweighted fit (two-step feasible weighted least squares).
 - **Intervals**: 95 % from a Newey-West (Bartlett kernel) covariance of the scores summed
-  over both lines of each period, with the Andrews (1991) AR(1) plug-in bandwidth: the
+  over both lines of each period, with the Andrews (1991) AR(1) plug-in bandwidth
+  (:mod:`~wmr_mujoco.analysis.hac`): the
   residuals are the plant's departures from eq. 2, strongly correlated from period to
   period, and ordinary least-squares intervals would be several times too narrow (both are
   reported: ``se`` and ``se_ols``). ``d`` by the delta method from ``c`` and ``m``.
@@ -33,7 +34,9 @@ How, and why so (``docs/identify.md`` has the measurements):
   says whether the data excite every parameter (:data:`MAX_CONDITION`); a parameter is
   *identified* when its 95 % half-width is below its resolution (:data:`PARAMETERS`).
 - **Model check**: ``c`` appears in both lines; fitted on each line alone, the two values
-  differ by the part of the plant's motion eq. 2 does not hold (reported, not hidden).
+  differ by the part of the plant's motion eq. 2 does not hold. They are reported, and the
+  interval of ``d`` is the hull of the joint one and the two lines' own: it holds the truth
+  whenever one line is right (``docs/identify.md#method``).
 
 Parameters not estimated are held at the values of the logged scenario's robot (``m``,
 ``I`` of eq. 2, ``d``); damping and bias at 0.
@@ -50,6 +53,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from wmr_mujoco.analysis.hac import andrews_bandwidth, newey_west
 from wmr_mujoco.analysis.rolling import SLIP_THRESHOLD, wheel_slip
 from wmr_mujoco.laws.identification import THETA, centre_of_mass_offset, regressor, response
 from wmr_mujoco.params import RobotParams
@@ -356,37 +360,6 @@ def quadrature_of(plant: str, substeps: int) -> Quadrature:
     return "left" if plant == "mujoco" and substeps == 1 else "trapezoid"
 
 
-# --------------------------------------------------------------------------- statistics
-def _bandwidth(scores: Array) -> int:
-    """Andrews (1991) AR(1) plug-in lag of the Bartlett kernel for the ``(n, p)`` scores."""
-    n = len(scores)
-    num = den = 0.0
-    for a in scores.T:
-        x, y = a[:-1], a[1:]
-        xx = float(x @ x)
-        if xx <= 0.0:
-            continue
-        rho = min(max(float(x @ y) / xx, -0.97), 0.97)
-        s2 = float(np.mean((y - rho * x) ** 2))
-        num += 4.0 * rho**2 * s2**2 / ((1.0 - rho) ** 6 * (1.0 + rho) ** 2)
-        den += s2**2 / (1.0 - rho) ** 4
-    alpha = num / den if den > 0 else 0.0
-    return int(min(max(1, math.ceil(1.1447 * (alpha * n) ** (1.0 / 3.0))), max(1, n // 4)))
-
-
-def _long_run_covariance(scores: Array, lag: int) -> Array:
-    """Newey-West ``S = sum_|l|<=L (1 - |l|/(L+1)) Gamma_l`` of the ``(n, p)`` scores.
-
-    Computed exactly as ``sum_k W_k W_k^T / (L+1)`` over the window sums ``W_k`` of
-    ``L + 1`` consecutive scores of the zero-padded series: ``O(n p^2)``, whatever ``L``.
-    """
-    p = scores.shape[1]
-    padded = np.vstack([np.zeros((lag, p)), scores, np.zeros((lag, p))])
-    cum = np.vstack([np.zeros((1, p)), np.cumsum(padded, axis=0)])
-    sums = cum[lag + 1 :] - cum[: -(lag + 1)]
-    return (sums.T @ sums) / (lag + 1)
-
-
 # --------------------------------------------------------------------------- the fit
 @dataclass(frozen=True)
 class _Data:
@@ -547,8 +520,8 @@ def _fit(x: Array, y: Array, chars: Array, b: float, force_scale: float | None =
     dof = max(1, 2 * n - p)
     cov_ols = bread * float(np.sum(e**2)) / dof
     scores = np.einsum("nkp,nk->np", xw, e)
-    lag = _bandwidth(scores)
-    cov = bread @ _long_run_covariance(scores, lag) @ bread * (2 * n / dof)
+    lag = andrews_bandwidth(scores)
+    cov = bread @ newey_west(scores, lag) @ bread * (2 * n / dof)
     # A parameter with weight in a direction the data do not see is not determined.
     singular = norms == 0
     for k in np.flatnonzero(tiny):

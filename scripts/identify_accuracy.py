@@ -22,7 +22,6 @@ Deterministic (same scenario, same numbers); nothing here times anything.
 from __future__ import annotations
 
 import argparse
-import functools
 import math
 import sys
 import tempfile
@@ -37,7 +36,7 @@ from wmr_mujoco.analysis import identify_sysid
 from wmr_mujoco.analysis.identify import Z95, Identification, identify, quadrature_of
 from wmr_mujoco.analysis.identify_report import identify_log
 from wmr_mujoco.sweep import BatchOptions, RunPlan, run_batch
-from wmr_mujoco.sweep.executors import measure_identify, run_job
+from wmr_mujoco.sweep.executors import RunJob, measure_identify
 
 TARGETS = {"m": (0.02, True), "I": (0.05, True), "d": (0.005, False)}
 SWEEP = ("robot.m_c=uniform(20,45)", "robot.I_c=uniform(10,25)", "robot.d=uniform(0.05,0.4)")
@@ -105,7 +104,7 @@ def sweep(samples: int, duration: float, plant: str, workers: int | None) -> Non
                 sets=[f"sim.duration={duration}"], plant=plant,  # type: ignore[arg-type]
                 out=Path(tmp) / "batch", workers=workers, plots=False, identify=True,
             ),
-            job=functools.partial(run_job, measure=measure_both),
+            job=RunJob(measure=measure_both),
         )  # fmt: skip
         import csv
 

@@ -171,9 +171,9 @@ def run_batch(
 ) -> BatchOutcome:
     """Plan, validate and run the batch of ``options``; write its outputs.
 
-    ``job`` runs one plan (:func:`~wmr_mujoco.sweep.executors.run_job`, which calls
-    :func:`wmr_mujoco.runner.run`; with ``identify``, ``IDENTIFY_JOB``); it is a parameter
-    so that tests can inject faults.
+    ``job`` runs one plan (:data:`~wmr_mujoco.sweep.executors.run_job`, which calls
+    :mod:`wmr_mujoco.runner`; with ``identify``, ``IDENTIFY_JOB``); it is a parameter so
+    that tests can inject faults.
     ``plotter``: a :class:`~wmr_mujoco.plotter.Plotter` the caller started earlier (and
     ends); without one the batch starts its own.
     Raises :class:`ScenarioError` for bad input before anything is created, and

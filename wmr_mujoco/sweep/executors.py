@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco import runner
+from wmr_mujoco.analysis.identify import batch_entries, quadrature_of
 from wmr_mujoco.config import Scenario, ScenarioError
 from wmr_mujoco.interrupts import child_signals, forking, mp_context
 from wmr_mujoco.sweep.plan import RunPlan
@@ -132,6 +133,19 @@ class RunJob:
 
 run_job = RunJob()
 """The job of ``wmr batch`` (:class:`RunJob`)."""
+
+
+def measure_identify(plan: RunPlan, outcome: runner.RunOutcome) -> Mapping[str, Any]:
+    """``wmr batch --identify``: the plant's ``m``, ``I`` and ``d`` identified from the
+    finished run's signals (:func:`wmr_mujoco.analysis.identify.batch_entries`)."""
+    scn = plan.scenario
+    quadrature = quadrature_of(outcome.result.plant, scn.sim.substeps())
+    return batch_entries(outcome.result.signals, scn.robot, scn.sim.control_dt,
+                         quadrature=quadrature)  # fmt: skip
+
+
+IDENTIFY_JOB = RunJob(measure=measure_identify)
+"""The job of ``wmr batch --identify``: :data:`run_job` plus :func:`measure_identify`."""
 
 
 class _PerPlan:

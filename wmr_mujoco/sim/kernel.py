@@ -154,8 +154,9 @@ def fingerprint(objects: dict[str, Any]) -> str:
     import numba
 
     h = hashlib.sha256(f"{numba.__version__} {mujoco.__version__} {np.__version__}".encode())
-    # How the seams compile is part of what is compiled.
+    # How the seams and borrowed values compile is part of what is compiled.
     h.update(inspect.getsource(_overload_seam).encode())
+    h.update(inspect.getsource(_overload_borrowed).encode())
     for key in sorted(objects):
         obj = objects[key]
         if isinstance(obj, (types.FunctionType, type)):
@@ -204,8 +205,47 @@ def _overload_seam(seam: Any) -> None:
     overload(seam, inline="always")(namespace["typing"])
 
 
+def _overload_borrowed() -> None:
+    """:func:`~wmr_mujoco.sim.loop.borrowed` compiled: a copy of the value whose arrays,
+    wherever they are in its tuples, have no owner (a null meminfo), so that numba does not
+    count references to them; the memory stays alive with the value it was taken from."""
+    from numba.core import cgutils
+    from numba.core import types as nbtypes
+    from numba.extending import intrinsic, overload
+
+    def strip(context: Any, builder: Any, ty: Any, val: Any) -> Any:
+        if isinstance(ty, nbtypes.Array):
+            ary = context.make_array(ty)(context, builder, value=val)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+            ary.parent = cgutils.get_null_value(ary.parent.type)
+            return ary._getvalue()
+        if isinstance(ty, nbtypes.BaseTuple):
+            for i, item in enumerate(ty.types):  # type: ignore[attr-defined]
+                part = strip(context, builder, item, builder.extract_value(val, i))
+                val = builder.insert_value(val, part, i)
+        return val
+
+    @intrinsic
+    def unowned(typingctx: Any, value: Any) -> Any:
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            return strip(context, builder, sig.args[0], args[0])
+
+        return value(value), codegen
+
+    @overload(loop.borrowed, inline="always")
+    def typing(value: Any) -> Any:
+        def impl(value: Any) -> Any:
+            return unowned(value)  # type: ignore[call-arg]
+
+        return impl
+
+
 def _register(objects: dict[str, Any]) -> None:
     from numba.extending import register_jitable
+
+    if loop.borrowed not in _REGISTERED:
+        _REGISTERED.add(loop.borrowed)
+        _overload_borrowed()
 
     for obj in objects.values():
         if not isinstance(obj, types.FunctionType) or obj in _REGISTERED:
@@ -287,9 +327,9 @@ def step_loop(modules: frozenset[str] = frozenset()) -> Any:
     return compiled(loop.run_steps, modules)
 
 
-def member_loop(modules: frozenset[str] = frozenset()) -> Any:
-    """The compiled :func:`~wmr_mujoco.sim.loop.run_members` (with a plugin's ``modules``)."""
-    return compiled(loop.run_members, modules)
+def chunk_loop(modules: frozenset[str] = frozenset()) -> Any:
+    """The compiled :func:`~wmr_mujoco.sim.loop.run_chunk` (with a plugin's ``modules``)."""
+    return compiled(loop.run_chunk, modules)
 
 
 def type_of(*values: Any) -> tuple[Any, ...]:
@@ -297,16 +337,6 @@ def type_of(*values: Any) -> tuple[Any, ...]:
     import numba
 
     return tuple(numba.typeof(v) for v in values)
-
-
-def typed_list(items: list[Any]) -> Any:
-    """``items`` as a numba typed list (the compiled loop indexes it; its items share a type)."""
-    from numba.typed import List
-
-    out = List()
-    for item in items:
-        out.append(item)
-    return out
 
 
 def reference_sampler() -> Any:

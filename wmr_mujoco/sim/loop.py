@@ -2,7 +2,7 @@
 motors, record, check, then actuate, disturb and step the physics.
 
 :func:`run_steps` is the loop of every run, on both plants and with every controller, and
-:func:`run_members` runs it for each member of a population in turn. They are compiled by
+:func:`run_chunk` runs a chunk of it for one member of a population. They are compiled by
 numba for every controller that is a configuration and a step function
 (:func:`~wmr_mujoco.control.protocol.control_step`; :mod:`wmr_mujoco.sim.kernel`), and run as
 Python for a Python plugin controller; the code is the same. Every seam the loop calls
@@ -205,9 +205,16 @@ def run_steps(
     return k, code, state
 
 
+def borrowed(value: Any) -> Any:
+    """``value`` itself. Compiled (:mod:`wmr_mujoco.sim.kernel`), the same value with its
+    arrays not reference-counted: the caller holds the value for as long as it is used, so
+    the arrays' owners need not be counted on every call of every step."""
+    return value
+
+
 class Sampled(NamedTuple):
     """A chunk's reference or ``tau_d`` that Python samples before the chunk (a Python
-    plugin's path, band-limited noise): :func:`run_members` leaves it as it is."""
+    plugin's path, band-limited noise): :func:`run_chunk` leaves it as it is."""
 
 
 @singledispatch
@@ -262,42 +269,31 @@ class Setup(NamedTuple):
     metrics: MetricSums
 
 
-def run_members(
+def run_chunk(
     mj_step: Callable[[int, int], None],
-    setups: Any,
-    states: Any,
-    active: NDArray[np.bool_],
+    setup: Setup,
+    state: LoopState,
     k0: int,
     substeps: int,
     control_dt: float,
     dt: float,
-    ns: NDArray[np.int64],
-    refs: Array,
-    tau_ds: Array,
-    noises: Array,
-    rows: Any,
-    offsets: NDArray[np.int64],
-    done: NDArray[np.int64],
-    codes: NDArray[np.int64],
-) -> None:
-    """A chunk of every active member ``i`` of a population in turn, from control step
-    ``k0``: its reference and ``tau_d`` for ``ns[i]`` steps (into ``refs[i]``,
-    ``tau_ds[i]``), :func:`run_steps` with ``setups[i]``, ``states[i]`` (replaced by the
-    next one), ``noises[i]`` and its rows ``rows[i]`` from ``offsets[i]``, then its metrics.
-    ``done[i]`` and ``codes[i]`` receive the steps it ran and why it stopped. A single run
-    is a population of one."""
-    for i in range(len(setups)):
-        if active[i]:
-            s, n, at = setups[i], ns[i], offsets[i]
-            ref, tau_d = refs[i, :n], tau_ds[i, : n * substeps]
-            sample_reference(s.reference, k0, control_dt, ref)
-            sample_disturbance(s.disturbance, k0, control_dt, dt, substeps, tau_d)
-            out = rows[i][at : at + n]
-            k, code, state = run_steps(
-                mj_step, s.plant, s.sensor, s.motor, s.controller, states[i], k0, substeps,
-                control_dt, dt, ref, tau_d, noises[i, :n], s.limits, out,
-            )  # fmt: skip
-            accumulate(s.metrics, out[:k])
-            states[i] = state
-            done[i] = k
-            codes[i] = code
+    ref: Array,
+    tau_d: Array,
+    noise: Array,
+    out: Array,
+) -> tuple[int, Stop, LoopState]:
+    """A chunk of one member of a population (a single run is a population of one), from
+    control step ``k0`` after ``state``: its reference and ``tau_d`` (into ``ref``
+    ``(n, 7)`` and ``tau_d`` ``(n substeps, 2)``, where its sources are compiled),
+    :func:`run_steps` with its ``setup``, ``noise`` and rows ``out`` ``(n, WIDTH)``, then
+    its metrics. Returns what :func:`run_steps` returns."""
+    s = borrowed(setup)  # the caller holds the arguments while the chunk runs
+    ref, tau_d, noise, out = borrowed(ref), borrowed(tau_d), borrowed(noise), borrowed(out)
+    sample_reference(s.reference, k0, control_dt, ref)
+    sample_disturbance(s.disturbance, k0, control_dt, dt, substeps, tau_d)
+    k, code, state = run_steps(
+        mj_step, s.plant, s.sensor, s.motor, s.controller, state, k0, substeps, control_dt,
+        dt, ref, tau_d, noise, s.limits, out,
+    )  # fmt: skip
+    accumulate(s.metrics, out[:k])
+    return k, code, state

@@ -5,7 +5,7 @@ keeps only running sums, maxima and, for the "last 10 s" metrics, a ring of the 
 10 s of the four errors they need, so a run's summary costs no memory proportional to its
 length. The sums live in :class:`MetricSums` arrays that :func:`accumulate` updates; it is
 a plain function of arrays, so a population's step loop runs it compiled, in the thread
-that stepped the run (:func:`wmr_mujoco.sim.loop.run_members`), and a Python plugin's run or
+that stepped the run (:func:`wmr_mujoco.sim.loop.run_chunk`), and a Python plugin's run or
 ``wmr compare`` (on logged rows) run it as Python: the same code and the same numbers. Its
 sums are those of numpy over each block (a block's total by pairwise summation, its
 columns' sums in row order), which is what the summaries have always been.
@@ -273,7 +273,7 @@ class RunMetrics:
         accumulator: what :meth:`add` runs, :func:`accumulate` or the same compiled
             (``wmr_mujoco.sim.kernel.fast(accumulate)``).
 
-    A run's step loop fills :attr:`sums` itself (:func:`~wmr_mujoco.sim.loop.run_members`);
+    A run's step loop fills :attr:`sums` itself (:func:`~wmr_mujoco.sim.loop.run_chunk`);
     :meth:`add` is for rows from elsewhere (a log).
     """
 

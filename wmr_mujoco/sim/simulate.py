@@ -1,16 +1,15 @@
 """Run closed-loop simulations: one run, or a population of runs stepped together.
 
 A :class:`Member` is one run: its plant and controller reset, its reference and ``tau_d``
-samplers, its sensor noise, its rows, metrics and recorders. :func:`simulate_population`
+sources, its sensor noise, its rows, metrics and recorders. :func:`simulate_population`
 steps members a chunk of :data:`CHUNK` control steps at a time with the one step loop
-(:func:`~wmr_mujoco.sim.loop.run_members`, which runs :func:`~wmr_mujoco.sim.loop.run_steps`
-for each member of a group in turn): members whose compiled types agree (plant, sensor,
-motors, controller) form a group, one compiled call steps the whole group, and the groups
-step on ``threads`` threads (the compiled loop releases the GIL). Between two chunks of a
-group, this thread samples its members' references and ``tau_d`` (one scalar call per
-physics step: the same numbers whatever loop runs), draws their sensor noise, hands the rows
-to the recorders and the metrics, updates the progress bar and takes Ctrl-C. :func:`simulate`
-is a population of one.
+(:func:`~wmr_mujoco.sim.loop.run_chunk`: the reference and ``tau_d`` of the chunk,
+:func:`~wmr_mujoco.sim.loop.run_steps`, the metrics, in one compiled call that releases
+the GIL). Members whose compiled types agree (plant, sensor, motors, controller, sources)
+form groups, and the groups step on ``threads`` threads. Between two chunks of a group,
+this thread samples what Python must (a Python reference or disturbance, the sensor
+noise), hands the rows to the recorders, updates the progress bar and takes Ctrl-C.
+:func:`simulate` is a population of one.
 
 The loop is compiled for every controller that is a
 :class:`~wmr_mujoco.control.protocol.StepController` and runs as Python for a Python plugin;
@@ -43,7 +42,7 @@ from wmr_mujoco.plant.motor import make_motor
 from wmr_mujoco.reference import Reference
 from wmr_mujoco.signals import COLUMNS, WIDTH, Recorder, RecorderError, Signals
 from wmr_mujoco.sim import kernel
-from wmr_mujoco.sim.loop import Limits, LoopState, Sampled, Setup, Stop, run_members
+from wmr_mujoco.sim.loop import Limits, LoopState, Sampled, Setup, Stop, run_chunk
 from wmr_mujoco.sim.metrics import RunMetrics
 from wmr_mujoco.sim.options import SimOptions
 from wmr_mujoco.sim.sensor import NO_COUNTS, make_sensor
@@ -295,8 +294,9 @@ class Member:
 
 
 class _Group:
-    """Members stepped by one call of the step loop (:func:`~.loop.run_members`), with the
-    buffers of a chunk of every member."""
+    """Members of one compiled type, stepped in turn by one thread, a chunk at a time
+    (:func:`~.loop.run_chunk`, a compiled call each, which releases the GIL), with the
+    buffers of their chunk."""
 
     def __init__(self, members: list[Member]) -> None:
         self.members = members
@@ -305,28 +305,19 @@ class _Group:
             first.substeps, first.options.control_dt, first.options.dt,
         )  # fmt: skip
         self.compiled = first.compiled
-        self.setups = self._list([m.setup() for m in members])
-        self.states = self._list([m.state for m in members])
-        self.rows = self._list([m.rows for m in members])
+        self.setups = [m.setup() for m in members]
         if self.compiled:
             self.mj_step: Any = kernel.mj_step_function()
-            self.steps: Callable[..., Any] = kernel.member_loop(first.controller.modules)  # type: ignore[attr-defined]
+            self.steps: Callable[..., Any] = kernel.chunk_loop(first.controller.modules)  # type: ignore[attr-defined]
         else:
-            self.mj_step, self.steps = first.plant.python_step, run_members
+            self.mj_step, self.steps = first.plant.python_step, run_chunk
         g = len(members)
         self.refs = np.empty((g, CHUNK, 7))
         self.tau_ds = np.empty((g, CHUNK * self.substeps, 2))
         self.noises = np.zeros((g, CHUNK, 5))
-        self.active = np.zeros(g, np.bool_)
-        self.ns = np.zeros(g, np.int64)
-        self.offsets = np.zeros(g, np.int64)
-        self.done = np.zeros(g, np.int64)
-        self.codes = np.zeros(g, np.int64)
+        self.active = [False] * g
+        self.outcomes: list[tuple[int, Stop, LoopState, float]] = []
         self.k0 = -1
-        self.wall = 0.0
-
-    def _list(self, items: list[Any]) -> Any:
-        return kernel.typed_list(items) if self.compiled else items
 
     @property
     def running(self) -> bool:
@@ -338,31 +329,32 @@ class _Group:
         for i, m in enumerate(self.members):
             self.active[i] = m.running
             if m.running:
-                self.ns[i], self.offsets[i] = m.chunk()
                 m.inputs(self.refs[i], self.tau_ds[i], self.noises[i])
 
-    def arguments(self) -> tuple[Any, ...]:
-        """The arguments of :func:`~.loop.run_members` for the prepared chunk."""
-        timing = (self.substeps, self.control_dt, self.dt)
-        return (self.mj_step, self.setups, self.states, self.active, self.k0, *timing,
-                self.ns, self.refs, self.tau_ds, self.noises, self.rows, self.offsets,
-                self.done, self.codes)  # fmt: skip
+    def arguments(self, i: int) -> tuple[Any, ...]:
+        """The arguments of :func:`~.loop.run_chunk` for member ``i``'s prepared chunk."""
+        m = self.members[i]
+        n, at = m.chunk()
+        return (self.mj_step, self.setups[i], m.state, m.k, self.substeps, self.control_dt,
+                self.dt, self.refs[i, :n], self.tau_ds[i, : n * self.substeps],
+                self.noises[i, :n], m.rows[at : at + n])  # fmt: skip
 
     def step(self) -> None:
-        """Any thread: one chunk of every active member (the GIL is released while it steps)."""
-        t0 = _time.perf_counter()
-        self.steps(*self.arguments())
-        self.wall = _time.perf_counter() - t0
+        """Any thread: one chunk of every active member."""
+        self.outcomes = []
+        for i in range(len(self.members)):
+            if self.active[i]:
+                t0 = _time.perf_counter()
+                done, code, state = self.steps(*self.arguments(i))
+                self.outcomes.append((done, code, state, _time.perf_counter() - t0))
 
     def take(self) -> int:
         """This thread: hand each member its chunk; the steps taken."""
-        active = [i for i in range(len(self.members)) if self.active[i]]
-        share = self.wall / max(len(active), 1)
+        active = [m for i, m in enumerate(self.members) if self.active[i]]
         steps = 0
-        for i in active:
-            m = self.members[i]
-            m.take(int(self.done[i]), Stop(int(self.codes[i])), self.states[i], share)
-            steps += int(self.done[i])
+        for m, (done, code, state, wall) in zip(active, self.outcomes, strict=True):
+            m.take(int(done), Stop(int(code)), state, wall)
+            steps += int(done)
         self.k0 = -1
         return steps
 
@@ -393,10 +385,10 @@ def simulate_population(
     stop: int | None = None
     with held_interrupts() as interrupt:
         try:
-            if groups and groups[0].compiled:  # load (or compile) the loop, untimed
-                for g in groups:
+            for g in groups:  # load (or compile) the loop, untimed
+                if g.compiled:
                     g.prepare()
-                    g.steps = kernel.specialised(g.steps, *g.arguments())
+                    g.steps = kernel.specialised(g.steps, *g.arguments(0))
             stop = _run_groups(groups, threads, interrupt, bar)
         finally:
             if bar is not None:

@@ -27,9 +27,17 @@
       <site name="P0" class="/" pos="0 0 0" size="0.02" rgba="1 0 0 1"/>
       <site name="Pc" class="/" pos="0.29999999999999999 0 0" size="0.02" rgba="0 1 0 1"/>
       <geom name="chassis_visual" class="visual" type="box" size="0.75 0.60000000000000009 0.037499999999999999" material="chassis" pos="0 0 0"/>
-      <geom name="caster_front" class="/" type="sphere" condim="1" priority="2" size="0.049999999999999996" material="caster" pos="0.75 0 -0.10000000000000001"/>
-      <geom name="caster_rear" class="/" type="sphere" condim="1" priority="2" size="0.049999999999999996" material="caster" pos="-0.75 0 -0.10000000000000001"/>
-      <inertial pos="0.29999999999999999 0 0" mass="30" diaginertia="15.625 15.625 15.625"/>
+      <body name="caster_front_ball" pos="0.75 0 -0.10000000000000001">
+        <joint name="caster_front_suspension" class="/" type="slide" axis="0 0 1" stiffness="15696" springref="-0.0074375000000000014" damping="1011.2772122420241"/>
+        <inertial pos="0 0 0" mass="0.10000000000000001" diaginertia="0.0001 0.0001 0.0001"/>
+        <geom name="caster_front" class="/" type="sphere" condim="1" priority="2" size="0.049999999999999996" material="caster"/>
+      </body>
+      <body name="caster_rear_ball" pos="-0.75 0 -0.10000000000000001">
+        <joint name="caster_rear_suspension" class="/" type="slide" axis="0 0 1" stiffness="15696" springref="6.2500000000000001e-05" damping="1011.2772122420241"/>
+        <inertial pos="0 0 0" mass="0.10000000000000001" diaginertia="0.0001 0.0001 0.0001"/>
+        <geom name="caster_rear" class="/" type="sphere" condim="1" priority="2" size="0.049999999999999996" material="caster"/>
+      </body>
+      <inertial pos="0.30201342281879195 0 0.00067114093959731551" mass="29.800000000000001" diaginertia="15.625 15.625 15.494179194630874"/>
       <body name="wheel_right" pos="0 -0.75 0">
         <joint name="wheel_right" class="/" type="hinge" axis="0 1 0"/>
         <inertial pos="0 0 0" mass="1" diaginertia="0.0025000000000000001 0.0050000000000000001 0.0025000000000000001"/>

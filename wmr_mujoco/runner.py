@@ -74,6 +74,7 @@ def build(scn: Scenario, *, plant: str | None = None) -> Parts:
         contact=ph.contact,
         payload=ph.payload,
         casters=ph.casters,
+        suspension=ph.suspension,
     )
     if kind == "mujoco":
         the_plant: Plant = MujocoPlant(

@@ -119,15 +119,18 @@ def test_wide_wheel_scrubs_when_turning(d: float) -> None:
 
 
 def test_swivel_caster_is_close_but_not_exact() -> None:
-    """Real swivel casters (mass, friction, self-steering) cost a few percent.
+    """Real swivel casters (mass, friction, self-steering, each on its spring) cost a few
+    percent.
 
-    Measured: 0.7-5.7% of the distance (worst with the paper's reversing sinusoid).
+    Measured: 0.14-8.8% of the distance (worst with the paper's reversing sinusoid, whose
+    torque pitches the chassis onto each sprung caster in turn), lateral slip beyond
+    ``-u w dt`` up to 3.5 mm/s.
     """
     rows = fidelity(PAPER, caster="swivel", models=["physical_wheels"])
     worst = max(r.relative_position_error for r in rows)
     assert all(r.warnings == {} for r in rows)
     assert 1e-3 < worst < 0.1
-    assert all(r.lateral_slip_excess < 2e-3 for r in rows)
+    assert all(r.lateral_slip_excess < 5e-3 for r in rows)
 
 
 def test_unknown_case_rejected() -> None:

@@ -354,7 +354,9 @@ def test_logs_of_the_json_format_still_load() -> None:
 
     log = load(FIXTURES / "paper-disturbance-0.1s-json.mcap")
     assert log.format == "wmr-mcap/1"
-    run = runner.run(config.load("paper-disturbance", ["sim.duration=0.1"])).result
+    # (written with the casters fixed to the chassis: robot.suspension = "rigid")
+    scn = config.load("paper-disturbance", ["sim.duration=0.1", "robot.suspension=rigid"])
+    run = runner.run(scn).result
     want = Signals.from_arrays(run.signals)
     present = [s.name for s in SIGNALS if s.name not in log.missing]
     assert {"t", "pose", "tau", "tau_d_hat", "d_hat", "s", "slip"} <= set(present)
@@ -377,7 +379,9 @@ def test_logs_of_a_topic_per_group_still_load() -> None:
     log = load(FIXTURES / "paper-disturbance-0.2s-topics.mcap")
     assert {"/wmr/state", "/wmr/control", "/wmr/adaptation"} <= set(log.channels)
     assert log.missing == ()
-    run = runner.run(config.load("paper-disturbance", ["sim.duration=0.2"])).result
+    # (written with the casters fixed to the chassis: robot.suspension = "rigid")
+    scn = config.load("paper-disturbance", ["sim.duration=0.2", "robot.suspension=rigid"])
+    run = runner.run(scn).result
     want = Signals.from_arrays(run.signals)
     for s in SIGNALS:
         np.testing.assert_allclose(log.signals()[s.name], want[s.name], rtol=1e-9, atol=1e-12,

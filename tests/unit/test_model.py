@@ -14,9 +14,12 @@ import pytest
 
 from wmr_mujoco import model as wm
 from wmr_mujoco.model import build_model, mass_properties, to_xml, write_model
+from wmr_mujoco.model.ground import GRAVITY
+from wmr_mujoco.model.support import SPRING_SAG, SUSPENSIONS
 from wmr_mujoco.names import CASTERS, WHEELS
 from wmr_mujoco.params import RobotParams
 from wmr_mujoco.plant import MujocoPlant
+from wmr_mujoco.plant.motor import MotorParams
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = RobotParams()
@@ -45,21 +48,26 @@ def test_mass_properties_exact(caster: str, d: float) -> None:
 
 def test_mass_properties_detects_a_wrong_inertia() -> None:
     """mass_properties reads the compiled model: it sees I_c changed in the XML."""
-    xml = to_xml(PAPER).replace('diaginertia="15.625 15.625 15.625"', 'diaginertia="15 15 15"')
+    xml = to_xml(PAPER, suspension="rigid").replace(
+        'diaginertia="15.625 15.625 15.625"', 'diaginertia="15 15 15"'
+    )
     _, yaw = mass_properties(mujoco.MjModel.from_xml_string(xml))
     assert yaw == pytest.approx(PAPER.I - 0.625, rel=1e-12)
 
 
+@pytest.mark.parametrize("suspension", SUSPENSIONS)
 @pytest.mark.parametrize("caster", CASTERS)
-def test_swivel_caster_parts_keep_chassis_totals(caster: str) -> None:
+def test_swivel_caster_parts_keep_chassis_totals(caster: str, suspension: str) -> None:
     """Chassis + caster parts: mass m_c, CoM at Pc, yaw inertia I_c about Pc at qpos0."""
-    m = build_model(ODD, caster=caster)  # type: ignore[arg-type]
+    m = build_model(ODD, caster=caster, suspension=suspension)  # type: ignore[arg-type]
     data = mujoco.MjData(m)
     mujoco.mj_forward(m, data)
     wheels = {m.body("wheel_right").id, m.body("wheel_left").id, 0}
     ids = [i for i in range(m.nbody) if i not in wheels]
     if caster == "swivel":
         assert len(ids) == 5  # chassis + 2 x (fork, wheel)
+    else:
+        assert len(ids) == (3 if suspension == "sprung" else 1)  # chassis (+ 2 sprung balls)
     mass = sum(m.body_mass[i] for i in ids)
     com = sum(m.body_mass[i] * data.xipos[i] for i in ids) / mass
     pc = data.site("Pc").xpos
@@ -74,11 +82,13 @@ def test_swivel_caster_parts_keep_chassis_totals(caster: str) -> None:
 
 
 # -- one test per parameter: changing it changes the compiled model as the formulas say --
+# (with the casters on the chassis, so that the chassis body alone has m_c, Pc and I_c; the
+# sprung casters' parts keep the totals: test_swivel_caster_parts_keep_chassis_totals)
 
 
 def _pair(field: str, factor: float = 1.3) -> tuple[mujoco.MjModel, mujoco.MjModel, RobotParams]:
     changed = ODD.replace(**{field: getattr(ODD, field) * factor})
-    return build_model(ODD), build_model(changed), changed
+    return build_model(ODD, suspension="rigid"), build_model(changed, suspension="rigid"), changed
 
 
 def _assert_eq2(m: mujoco.MjModel, p: RobotParams) -> None:
@@ -170,11 +180,16 @@ def test_param_I_m() -> None:
 # -- structure ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("caster", "nq", "nv"), [("ball", 9, 8), ("swivel", 13, 12)])
+@pytest.mark.parametrize(
+    ("caster", "suspension", "nq", "nv"),
+    [("ball", "rigid", 9, 8), ("swivel", "rigid", 13, 12), ("ball", "sprung", 11, 10),
+     ("swivel", "sprung", 15, 14)],
+)  # fmt: skip
 @pytest.mark.parametrize("wheel", WHEELS)
-def test_dimensions_pinned(caster: str, wheel: str, nq: int, nv: int) -> None:
-    """ball: free joint + 2 wheel hinges; swivel: + 2 x (swivel hinge, caster wheel hinge)."""
-    m = build_model(caster=caster, wheel=wheel)  # type: ignore[arg-type]
+def test_dimensions_pinned(caster: str, suspension: str, wheel: str, nq: int, nv: int) -> None:
+    """ball: free joint + 2 wheel hinges; swivel: + 2 x (swivel hinge, caster wheel hinge);
+    sprung: + a slide joint per caster."""
+    m = build_model(caster=caster, wheel=wheel, suspension=suspension)  # type: ignore[arg-type]
     assert (m.nq, m.nv, m.nu) == (nq, nv, 2)
     assert m.joint("root").type[0] == mujoco.mjtJoint.mjJNT_FREE
 
@@ -258,12 +273,13 @@ def test_level_at_rest_with_all_contacts_on_the_ground(caster: str, wheel: str, 
     mujoco.mj_forward(m, data)
     # Settled: the loaded contacts sink by the soft-contact penetration. MuJoCo scales
     # contact softness with the (approximate) mass of the bodies in contact, so the light
-    # swivel caster wheel sinks more (measured 0.12 mm, chassis pitch 1.6e-4 rad) than the
-    # heavy chassis' ball caster or the wheels (a few microns).
-    sag = 1e-5 if caster == "ball" else 2e-4
+    # sprung caster (ball 0.1 kg, swivel wheel 0.1 kg) sinks more than the wheels (a few
+    # microns): measured with d = 0.3, the front caster 0.09-0.12 mm, the chassis pitched
+    # 2.2e-4 rad nose down, the rear caster up to 0.23 mm clear of the floor.
+    sag = 3e-4
     touching = {m.geom(c.geom[1]).name for c in data.contact}
-    # Both wheels and the front caster (Pc is between them) carry the robot. Four supports
-    # on rigid ground are one too many: with d > 0 the rear caster may hover by the sag.
+    # Both wheels and the front caster (Pc is between them) carry the robot; the rear caster
+    # touches with no load (test_the_wheels_carry_the_statics...) and may hover by the sag.
     assert {"wheel_right_collision", "wheel_left_collision"} <= touching
     assert touching & {"caster_front", "caster_front_wheel"}
     np.testing.assert_allclose(data.contact.pos[:, 2], 0.0, atol=sag)
@@ -301,7 +317,10 @@ def test_bad_options_rejected(kwargs: dict[str, object], match: str) -> None:
 def test_swivel_rejects_a_chassis_lighter_than_its_casters() -> None:
     with pytest.raises(ValueError, match="m_c"):
         build_model(PAPER.replace(m_c=0.3), caster="swivel")
-    build_model(PAPER.replace(m_c=0.3), caster="ball")  # nothing to subtract
+    build_model(PAPER.replace(m_c=0.3), caster="ball")  # two sprung balls of 0.1 kg
+    with pytest.raises(ValueError, match="m_c"):
+        build_model(PAPER.replace(m_c=0.2), caster="ball")
+    build_model(PAPER.replace(m_c=0.2), caster="ball", suspension="rigid")  # nothing to subtract
 
 
 # -- exported files ----------------------------------------------------------------------
@@ -409,3 +428,101 @@ def test_to_xml_keeps_at_most_its_cache_size() -> None:
     oldest = repr(RobotParams(m_c=30.0))
     assert not any(key.startswith(f"({oldest},") for key in builder._XML_CACHE)
     assert any(key.startswith(f"({newest!r},") for key in builder._XML_CACHE)
+
+
+# -- the support: sprung casters carry the statics of the paper's robot --------------------
+
+
+def _contact_loads(robot: MujocoPlant) -> dict[str, float]:
+    """Normal force (N) on each robot geom in contact, from MuJoCo's contact forces."""
+    m, data = robot.model, robot.data
+    out: dict[str, float] = {}
+    f = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        mujoco.mj_contactForce(m, data, i, f)
+        name = m.geom(c.geom[1]).name
+        out[name] = out.get(name, 0.0) + float(f[0])
+    return out
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+@pytest.mark.parametrize(("d", "casters"), [(0.0, 2), (0.3, 2), (0.3, 1), (0.6, 2)])
+def test_the_wheels_carry_the_statics_of_the_paper_s_robot_at_rest(
+    caster: str, d: float, casters: int
+) -> None:
+    """At rest each wheel carries (m g - m_c g d / x_front) / 2 and the front caster the rest:
+    the loads of two drive wheels and one free front wheel (support.static_loads), to 0.2 %.
+    (With the casters rigid the loads are MuJoCo's pick: 55.8 N on each wheel of the
+    paper's robot against the statics' 98.1 N; the test below.)"""
+    p = PAPER.replace(d=d)
+    robot = MujocoPlant(build_model(p, caster=caster, casters=casters), d=d)  # type: ignore[arg-type]
+    robot.reset()
+    robot.step(300)
+    loads = _contact_loads(robot)
+    supports = wm.caster_supports(p, caster, casters)  # type: ignore[arg-type]
+    wheel = (p.m * GRAVITY - sum(s.load for s in supports)) / 2.0
+    for side in ("right", "left"):
+        assert loads[f"wheel_{side}_collision"] == pytest.approx(wheel, rel=2e-3)
+    front = "caster_front" if caster == "ball" else "caster_front_wheel"
+    assert loads.get(front, 0.0) == pytest.approx(supports[0].load, rel=2e-3, abs=0.2)
+    rear = "caster_rear" if caster == "ball" else "caster_rear_wheel"
+    assert loads.get(rear, 0.0) < 0.2  # it just touches: no load at rest
+
+
+def test_the_rigid_pair_of_casters_is_indeterminate() -> None:
+    """The same measurement on the casters fixed to the chassis finds MuJoCo's pick, not the
+    statics: the previous model's wheel load (what the test above guards against)."""
+    robot = MujocoPlant(build_model(PAPER, suspension="rigid"), d=PAPER.d)
+    robot.reset()
+    robot.step(300)
+    wheel = (PAPER.m * GRAVITY - wm.caster_supports(PAPER, "ball")[0].load) / 2.0
+    assert _contact_loads(robot)["wheel_right_collision"] < 0.6 * wheel
+
+
+@pytest.mark.parametrize("caster", CASTERS)
+def test_the_springs_are_preloaded_to_the_static_loads_and_stable_at_any_step(caster: str) -> None:
+    p = ODD
+    for dt in (1e-3, 0.05):
+        m = build_model(p, caster=caster, timestep=dt)  # type: ignore[arg-type]
+        for s in wm.caster_supports(p, caster):  # type: ignore[arg-type]
+            j = m.joint(f"caster_{s.name}_suspension")
+            k, c = m.jnt_stiffness[j.id], m.dof_damping[j.dofadr[0]]
+            assert k == pytest.approx(p.m * GRAVITY / SPRING_SAG, rel=1e-12)
+            assert -k * m.qpos_spring[j.qposadr[0]] == pytest.approx(s.preload, rel=1e-12)
+            assert k * dt < 2 * c  # semi-implicit Euler with implicit damping: stable
+
+
+# -- MuJoCo's own DC motors and sensor delays (builder options, off by default) ----------
+
+
+@pytest.mark.parametrize("inductance", [0.0, 1e-3])
+def test_native_motors_carry_the_motor_section_s_parameters(inductance: float) -> None:
+    """``native_motor`` makes the wheel actuators MuJoCo dcmotors seen at the wheel: gear 1,
+    K = N sqrt(k_t k_e), the supply as the driver's Vmax, the current limit as the force
+    range K i_max, an activation (the current) only with an inductance."""
+    p = MotorParams(inductance=inductance, torque_constant=0.04, back_emf_constant=0.06,
+                    gear_ratio=25.0, voltage_limit=18.0, current_limit=12.0)  # fmt: skip
+    m = build_model(PAPER, native_motor=p)
+    assert [m.actuator(i).name for i in range(m.nu)] == ["motor_right", "motor_left"]
+    k = 25.0 * math.sqrt(0.04 * 0.06)
+    for i, side in enumerate(("right", "left")):
+        assert m.actuator_trnid[i, 0] == m.joint(f"wheel_{side}").id
+        assert m.actuator_dyntype[i] == mujoco.mjtDyn.mjDYN_DCMOTOR
+        assert m.actuator_gear[i, 0] == 1.0
+        np.testing.assert_allclose(m.actuator_gainprm[i, :2], (0.5, k), rtol=1e-12)
+        np.testing.assert_allclose(m.actuator_forcerange[i], (-k * 12.0, k * 12.0), rtol=1e-12)
+    assert m.na == (2 if inductance else 0)
+    plain = build_model(PAPER)
+    assert all(plain.actuator_dyntype == mujoco.mjtDyn.mjDYN_NONE)  # the default: ideal torque
+
+
+def test_sensor_delay_reads_mujoco_s_sensors_late_by_whole_steps() -> None:
+    m = build_model(PAPER, timestep=1e-3, sensor_delay=0.004)
+    names = [m.sensor(i).name for i in range(m.nsensor)]
+    assert names == [n for n, _, _ in wm.actuators.SENSORS]
+    np.testing.assert_allclose(m.sensor_delay, 0.004)
+    assert build_model(PAPER, sensor_delay=0.0).sensor_delay.max() == 0.0
+    assert build_model(PAPER).nsensor == 0
+    with pytest.raises(ValueError, match="whole number"):
+        build_model(PAPER, timestep=1e-3, sensor_delay=0.0015)

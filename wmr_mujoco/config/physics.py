@@ -34,6 +34,7 @@ from wmr_mujoco.model.ground import (
     ground_height,
 )
 from wmr_mujoco.model.payload import DECK_WIDTH_FRACTION, Payload, combined
+from wmr_mujoco.model.support import Suspension
 from wmr_mujoco.names import Caster
 from wmr_mujoco.params import RobotParams
 from wmr_mujoco.plant.motor import MotorParams
@@ -49,6 +50,7 @@ class Physics:
         payload: a payload on the deck, or None.
         motor: DC motors, or None (ideal torque sources).
         casters: casters on the centre line (``robot.casters``): 2, or 1 (front only).
+        suspension: how they carry the chassis (``robot.suspension``): sprung or rigid.
     """
 
     ground: Ground = FLAT
@@ -56,6 +58,7 @@ class Physics:
     payload: Payload | None = None
     motor: MotorParams | None = None
     casters: int = 2
+    suspension: Suspension = "sprung"
 
 
 def _pair(v: Any) -> tuple[float, float]:
@@ -263,6 +266,7 @@ def physics_of(table: dict[str, Any], robot: RobotParams, caster: Caster, dt: fl
         payload=payload_of(table["payload"], robot, caster, casters),
         motor=motor_of(table["motor"]),
         casters=casters,
+        suspension=table["robot"]["suspension"],
     )
 
 

@@ -27,6 +27,7 @@ from wmr_mujoco.control import D_HAT_LAWS, REALISATIONS, KinematicGains, TorqueG
 from wmr_mujoco.model import CONTACT
 from wmr_mujoco.model.ground import EXTENT, HALF_WIDTH, OBSTACLE_SHAPES, Terrain
 from wmr_mujoco.model.payload import PAYLOAD_MODES, Payload
+from wmr_mujoco.model.support import SUSPENSIONS
 from wmr_mujoco.names import CASTERS, DYNAMIC_MODELS, PLANTS, WHEELS
 from wmr_mujoco.params import RobotParams
 from wmr_mujoco.plant.motor import MotorParams
@@ -581,6 +582,12 @@ SCHEMA: Schema = {
             "casters on the centre line: 2 (front and rear) or 1 (front only: on uneven "
             "ground the drive wheels keep their contact)",
             caster_count,
+        ),
+        "suspension": Field(
+            "sprung",
+            "how the casters carry the chassis: sprung (each on a preloaded spring, so the "
+            "wheels' loads follow the statics) or rigid (fixed to the chassis)",
+            choice(SUSPENSIONS),
         ),
     },
     "controller": {

@@ -1,4 +1,5 @@
-"""The MJCF robot: the builder (:mod:`.mjcf`) and its mass properties (:mod:`.mass`)."""
+"""The MJCF robot: the builder (:mod:`.mjcf`), its support (:mod:`.support`) and its mass
+properties (:mod:`.mass`)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from wmr_mujoco.model.mjcf import (
     build_mjcf,
     build_model,
     caster_mounts,
+    caster_supports,
     chassis_body,
     chassis_inertial,
     to_xml,
@@ -31,6 +33,7 @@ __all__ = [
     "build_mjcf",
     "build_model",
     "caster_mounts",
+    "caster_supports",
     "chassis_body",
     "chassis_inertial",
     "mass_properties",

@@ -13,25 +13,31 @@ Frames and names (heading +x, left +y, up +z; P0 = axle midpoint, Pc = centre of
   behind at ``x = -b``. Two, not one: with ``d = 0`` (a valid robot) the centre of mass
   sits on the axle, and a single caster would let every forward wheel torque (whose
   reaction pitches the chassis nose-up) tip the robot about the axle.
+- Suspension (:mod:`.support`): ``sprung`` (default), each caster on a vertical slide joint
+  ``caster_<front|rear>_suspension`` with a spring preloaded to the loads of the paper's
+  tricycle, so that the wheels' loads are determinate; ``rigid``, the casters fixed to the
+  chassis (four supports: statically indeterminate).
 
 Caster variants (:data:`CASTERS`):
 
-- ``ball``: a frictionless sphere geom (``condim = 1``) that is part of the chassis body.
-  It has a higher ``priority`` than the ground (:data:`CASTER_PRIORITY`): otherwise MuJoCo
-  gives the contact the larger friction and condim of the pair, i.e. the floor's, and the
-  caster drags.
+- ``ball``: a frictionless sphere geom ``caster_<front|rear>`` (``condim = 1``), on its own
+  body ``caster_<front|rear>_ball`` (:data:`CASTER_PART_MASS`) when sprung, part of the
+  chassis body when rigid. It has a higher ``priority`` than the ground
+  (:data:`CASTER_PRIORITY`): otherwise MuJoCo gives the contact the larger friction and
+  condim of the pair, i.e. the floor's, and the caster drags.
 - ``swivel``: a real swivel caster: body ``caster_<front|rear>`` on a vertical hinge
-  ``caster_<front|rear>_swivel`` carrying a trailing wheel body
-  ``caster_<front|rear>_wheel`` on a horizontal hinge of the same name. Its contact has
-  friction, so it steers itself (the "unmodelled dynamics" the analytic model lacks).
-  The caster parts have mass (:data:`CASTER_PART_MASS`); the chassis inertial is
-  computed (:func:`chassis_inertial`) so that chassis + caster parts together have
-  exactly mass ``m_c``, centre of mass at Pc and yaw inertia ``I_c`` about Pc at qpos0.
+  ``caster_<front|rear>_swivel`` (after the slide joint when sprung) carrying a trailing
+  wheel body ``caster_<front|rear>_wheel`` on a horizontal hinge of the same name. Its
+  contact has friction, so it steers itself (the "unmodelled dynamics" the analytic model
+  lacks).
 
-With ``ball`` casters the chassis inertial is simply ``m_c`` at Pc with yaw inertia ``I_c``
-(roll and pitch inertias ``I_c`` too: they do not enter the planar model, and this choice
-satisfies the triangle inequality). The whole robot then has, exactly, ``m`` and the ``I``
-of eq. 2 about the vertical through P0 (checked by :func:`wmr_mujoco.model.mass.mass_properties`).
+The caster parts have mass (:data:`CASTER_PART_MASS` each: a sprung ball, a swivel's fork
+and wheel); the chassis inertial is computed (:func:`chassis_inertial`) so that chassis +
+caster parts together have exactly mass ``m_c``, centre of mass at Pc and yaw inertia
+``I_c`` about Pc at qpos0 (roll and pitch inertias ``I_c`` too: they do not enter the
+planar model, and this choice satisfies the triangle inequality). The whole robot then
+has, exactly, ``m`` and the ``I`` of eq. 2 about the vertical through P0 (checked by
+:func:`wmr_mujoco.model.mass.mass_properties`).
 
 Wheel variants (:data:`WHEELS`): ``ideal`` collides as a sphere of radius ``r`` (one
 contact point: the rolling-without-slipping wheel of eq. 1) with a separate, non-colliding
@@ -61,8 +67,18 @@ import numpy as np
 from dm_control import mjcf
 from numpy.typing import NDArray
 
+from wmr_mujoco.model.actuators import DcMotor, with_native_motors, with_sensors
 from wmr_mujoco.model.ground import FLAT, GROUND_PRIORITY, Ground, add_ground
 from wmr_mujoco.model.payload import Payload, add_payload
+from wmr_mujoco.model.support import (
+    SPRING_SAG,
+    SUSPENSIONS,
+    CasterSupport,
+    Suspension,
+    spring_damping,
+    spring_stiffness,
+    static_loads,
+)
 from wmr_mujoco.names import CASTERS, WHEELS, Caster, Wheel
 from wmr_mujoco.params import RobotParams
 
@@ -137,7 +153,9 @@ class ContactSettings:
 CONTACT = ContactSettings()
 
 
-def _check_options(caster: str, wheel: str, timestep: float) -> None:
+def _check_options(caster: str, wheel: str, timestep: float, suspension: str = "sprung") -> None:
+    if suspension not in SUSPENSIONS:
+        raise ValueError(f"suspension must be one of {list(SUSPENSIONS)}, got {suspension!r}")
     if caster not in CASTERS:
         raise ValueError(f"caster must be one of {list(CASTERS)}, got {caster!r}")
     if wheel not in WHEELS:
@@ -207,6 +225,43 @@ def _swivel_parts(params: RobotParams, casters: int = 2) -> dict[str, tuple[_Par
     return parts
 
 
+def _ball_parts(params: RobotParams, casters: int = 2) -> dict[str, _Part]:
+    """Each sprung ball caster: a solid sphere of radius ``r / 3`` and mass
+    :data:`CASTER_PART_MASS` touching the ground under its mount."""
+    rc = CASTER_RADIUS_FRACTION * params.r
+    m = CASTER_PART_MASS
+    return {
+        name: _Part(m, _vector(x, 0.0, rc - params.r), _vector(*[0.4 * m * rc**2] * 3))
+        for name, x in _caster_places(params, casters)
+    }
+
+
+def _parts(
+    params: RobotParams, caster: Caster, casters: int, suspension: Suspension
+) -> dict[str, list[_Part]]:
+    """The rigid parts that move relative to the chassis body, per caster: the swivel's
+    fork and wheel, or the sprung ball (none for rigid ball casters)."""
+    if caster == "swivel":
+        return {k: list(v) for k, v in _swivel_parts(params, casters).items()}
+    if suspension == "sprung":
+        return {k: [v] for k, v in _ball_parts(params, casters).items()}
+    return {}
+
+
+def caster_supports(
+    params: RobotParams, caster: Caster, casters: int = 2, suspension: Suspension = "sprung"
+) -> list[CasterSupport]:
+    """The casters as supports (front first): mount, contact point, sprung mass and load at
+    rest (:func:`wmr_mujoco.model.support.static_loads`)."""
+    parts = _parts(params, caster, casters, suspension)
+    trail = CASTER_TRAIL_FRACTION * CASTER_RADIUS_FRACTION * params.r if caster == "swivel" else 0.0
+    places = [
+        (name, x, x - trail, float(sum(p.mass for p in parts.get(name, []))))
+        for name, x in _caster_places(params, casters)
+    ]
+    return static_loads(params, places)[1]
+
+
 class ChassisBody(NamedTuple):
     """The chassis body proper, without its caster parts (:func:`chassis_body`)."""
 
@@ -220,8 +275,11 @@ class ChassisBody(NamedTuple):
     """Mass of the caster parts (kg)."""
 
 
-def chassis_body(params: RobotParams, caster: Caster, casters: int = 2) -> ChassisBody:
-    """The chassis body proper with the ``caster`` variant's parts (``casters`` of them),
+def chassis_body(
+    params: RobotParams, caster: Caster, casters: int = 2, suspension: Suspension = "sprung"
+) -> ChassisBody:
+    """The chassis body proper with the ``caster`` variant's parts (``casters`` of them,
+    :func:`_parts`: a swivel's fork and wheel, a sprung ball),
     chosen so that chassis + parts have mass ``m_c``, CoM at Pc = (d, 0, 0) and yaw inertia
     ``I_c`` about the vertical through Pc (parallel-axis theorem; parts are axis-aligned at
     qpos0 so their yaw inertia is their zz entry).
@@ -230,10 +288,7 @@ def chassis_body(params: RobotParams, caster: Caster, casters: int = 2) -> Chass
     yaw inertia that is not positive means no such chassis (:func:`chassis_inertial`
     refuses it, and so does ``wmr_mujoco.config.plausibility``).
     """
-    parts: list[_Part] = []
-    if caster == "swivel":
-        for fork, wheel in _swivel_parts(params, casters).values():
-            parts += [fork, wheel]
+    parts = [p for group in _parts(params, caster, casters, suspension).values() for p in group]
     pc = _vector(params.d, 0.0, 0.0)
     m_parts = sum(p.mass for p in parts)
     mass = params.m_c - m_parts
@@ -248,7 +303,7 @@ def chassis_body(params: RobotParams, caster: Caster, casters: int = 2) -> Chass
 
 
 def chassis_inertial(
-    params: RobotParams, caster: Caster, casters: int = 2
+    params: RobotParams, caster: Caster, casters: int = 2, suspension: Suspension = "sprung"
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
     """Mass (kg), CoM (m) and diagonal inertia (kg m^2) of the chassis body proper with the
     ``caster`` variant's parts (``casters`` of them): what :func:`build_mjcf` puts in the MJCF
@@ -257,7 +312,7 @@ def chassis_inertial(
     Raises:
         ValueError: ``m_c`` or ``I_c`` too small for the caster parts (no such chassis).
     """
-    body = chassis_body(params, caster, casters)
+    body = chassis_body(params, caster, casters, suspension)
     if body.mass <= 0:
         raise ValueError(
             f"m_c = {params.m_c} kg is too small for the caster parts ({body.parts_mass} kg)"
@@ -265,6 +320,94 @@ def chassis_inertial(
     if body.izz <= 0:
         raise ValueError(f"I_c = {params.I_c} kg m^2 is too small for the caster parts")
     return body.mass, body.com, np.array([params.I_c, params.I_c, body.izz])
+
+
+def _add_casters(
+    chassis: mjcf.Element,
+    p: RobotParams,
+    caster: Caster,
+    casters: int,
+    suspension: Suspension,
+    timestep: float,
+    friction: float,
+    visual: mjcf.Element,
+    sag: float,
+) -> None:
+    """The casters under ``chassis``: ball or swivel, sprung or rigid (:mod:`.support`)."""
+    rc = CASTER_RADIUS_FRACTION * p.r
+    supports = {s.name: s for s in caster_supports(p, caster, casters, suspension)}
+    k = spring_stiffness(p, sag)
+    damping = spring_damping(p, list(supports.values()), timestep, sag)
+
+    def spring(body: mjcf.Element, name: str) -> None:
+        # q > 0 lifts the caster into the chassis; the spring's force -k (q - springref)
+        # is the preload downwards at q = 0, where the caster touches z = 0.
+        body.add(
+            "joint", name=f"caster_{name}_suspension", type="slide", axis=(0, 0, 1),
+            stiffness=k, springref=-supports[name].preload / k + 0.0, damping=damping,
+        )  # fmt: skip
+
+    ball = {
+        "type": "sphere",
+        "size": (rc,),
+        "material": "caster",
+        "condim": 1,  # frictionless ...
+        "priority": CASTER_PRIORITY,  # ... and it wins over the ground's friction, condim
+    }
+    if caster == "ball" and suspension == "rigid":
+        for name, x in _caster_places(p, casters):
+            # touches z = 0 with the chassis level
+            chassis.add("geom", name=f"caster_{name}", pos=(x, 0.0, rc - p.r), **ball)
+        return
+    if caster == "ball":
+        parts = _ball_parts(p, casters)
+        for name, x in _caster_places(p, casters):
+            body = chassis.add("body", name=f"caster_{name}_ball", pos=(x, 0.0, rc - p.r))
+            spring(body, name)
+            body.add(
+                "inertial", mass=parts[name].mass, pos=(0, 0, 0),
+                diaginertia=parts[name].diaginertia,
+            )  # fmt: skip
+            body.add("geom", name=f"caster_{name}", **ball)
+        return
+    swivel = _swivel_parts(p, casters)
+    for name, x in _caster_places(p, casters):
+        fork, cwheel = swivel[name]
+        body = chassis.add("body", name=f"caster_{name}", pos=(x, 0.0, rc - p.r))
+        if suspension == "sprung":
+            spring(body, name)
+        body.add("joint", name=f"caster_{name}_swivel", type="hinge", axis=(0, 0, 1))
+        body.add(
+            "inertial",
+            mass=fork.mass,
+            pos=fork.pos - np.array([x, 0.0, rc - p.r]),
+            diaginertia=fork.diaginertia,
+        )
+        body.add(
+            "geom",
+            name=f"caster_{name}_fork",
+            dclass=visual,
+            type="capsule",
+            fromto=(0.0, 0.0, 0.0, -CASTER_TRAIL_FRACTION * rc, 0.0, 0.0),
+            size=(0.2 * rc,),
+            material="caster",
+        )
+        cw = body.add(
+            "body",
+            name=f"caster_{name}_wheel",
+            pos=(-CASTER_TRAIL_FRACTION * rc, 0.0, 0.0),
+        )
+        cw.add("joint", name=f"caster_{name}_wheel", type="hinge", axis=(0, 1, 0))
+        cw.add("inertial", mass=cwheel.mass, pos=(0, 0, 0), diaginertia=cwheel.diaginertia)
+        cw.add(
+            "geom",
+            name=f"caster_{name}_wheel",
+            type="sphere",
+            size=(rc,),
+            material="caster",
+            condim=3,
+            friction=(friction, 0.0, 0.0),
+        )
 
 
 def build_mjcf(
@@ -277,6 +420,8 @@ def build_mjcf(
     contact: ContactSettings = CONTACT,
     payload: Payload | None = None,
     casters: int = 2,
+    suspension: Suspension = "sprung",
+    spring_sag: float = SPRING_SAG,
 ) -> mjcf.RootElement:
     """The robot (and, with ``ground``, a floor and a light) as a dm_control MJCF tree.
 
@@ -291,8 +436,12 @@ def build_mjcf(
         payload: a payload on the deck (:mod:`.payload`), or none.
         casters: 2 (front and rear) or 1 (front only: three contacts, so on uneven ground
             the drive wheels keep theirs; ``docs/physics.md#casters``).
+        suspension: ``sprung`` (each caster on a preloaded spring: the wheels' loads are
+            determinate) or ``rigid`` (the casters fixed to the chassis; :mod:`.support`).
+        spring_sag: the caster springs' stiffness as the sag (m) under the robot's weight
+            (:data:`~wmr_mujoco.model.support.SPRING_SAG`; ``scripts/support_loads.py``).
     """
-    _check_options(caster, wheel, timestep)
+    _check_options(caster, wheel, timestep, suspension)
     p = params
     if p.I_w > 2.0 * p.I_m * (1.0 + 1e-12):
         # Triangle inequality of a rigid body's principal inertias (MuJoCo enforces it).
@@ -365,58 +514,8 @@ def build_mjcf(
         material="chassis",
     )
 
-    rc = CASTER_RADIUS_FRACTION * p.r
-    if caster == "ball":
-        for name, x in _caster_places(p, casters):
-            chassis.add(
-                "geom",
-                name=f"caster_{name}",
-                type="sphere",
-                size=(rc,),
-                pos=(x, 0.0, rc - p.r),  # touches z = 0 with the chassis level
-                material="caster",
-                condim=1,  # frictionless ...
-                priority=CASTER_PRIORITY,  # ... and it wins over the ground's friction, condim
-            )
-    else:
-        swivel = _swivel_parts(p, casters)
-        for name, x in _caster_places(p, casters):
-            fork, cwheel = swivel[name]
-            body = chassis.add("body", name=f"caster_{name}", pos=(x, 0.0, rc - p.r))
-            body.add("joint", name=f"caster_{name}_swivel", type="hinge", axis=(0, 0, 1))
-            body.add(
-                "inertial",
-                mass=fork.mass,
-                pos=fork.pos - np.array([x, 0.0, rc - p.r]),
-                diaginertia=fork.diaginertia,
-            )
-            body.add(
-                "geom",
-                name=f"caster_{name}_fork",
-                dclass=visual,
-                type="capsule",
-                fromto=(0.0, 0.0, 0.0, -CASTER_TRAIL_FRACTION * rc, 0.0, 0.0),
-                size=(0.2 * rc,),
-                material="caster",
-            )
-            cw = body.add(
-                "body",
-                name=f"caster_{name}_wheel",
-                pos=(-CASTER_TRAIL_FRACTION * rc, 0.0, 0.0),
-            )
-            cw.add("joint", name=f"caster_{name}_wheel", type="hinge", axis=(0, 1, 0))
-            cw.add("inertial", mass=cwheel.mass, pos=(0, 0, 0), diaginertia=cwheel.diaginertia)
-            cw.add(
-                "geom",
-                name=f"caster_{name}_wheel",
-                type="sphere",
-                size=(rc,),
-                material="caster",
-                condim=3,
-                friction=(c.friction, 0.0, 0.0),
-            )
-
-    mass, com, diaginertia = chassis_inertial(p, caster, casters)
+    _add_casters(chassis, p, caster, casters, suspension, timestep, c.friction, visual, spring_sag)
+    mass, com, diaginertia = chassis_inertial(p, caster, casters, suspension)
     chassis.add("inertial", mass=mass, pos=com, diaginertia=diaginertia)
     if isinstance(ground, Ground) and ground.raised:
         # Steps, ramps and obstacles can reach the chassis: a collision box of its drawn
@@ -464,6 +563,9 @@ def to_xml(
     contact: ContactSettings = CONTACT,
     payload: Payload | None = None,
     casters: int = 2,
+    suspension: Suspension = "sprung",
+    native_motor: DcMotor | None = None,
+    sensor_delay: float | None = None,
 ) -> str:
     """Self-contained MJCF string of :func:`build_mjcf` (floats to 17 significant digits).
 
@@ -472,8 +574,17 @@ def to_xml(
     the same plants, build one robot many times, and dm_control takes about 20 ms for each.
     The key is the arguments' ``repr``, which tells apart every float (``-0.0`` from
     ``0.0`` too, which compare equal).
+
+    ``native_motor``: the wheel actuators as MuJoCo's own DC motors with these parameters
+    (:func:`~wmr_mujoco.model.actuators.with_native_motors`; ``ctrl`` stays the commanded
+    wheel torque); ``sensor_delay``: MuJoCo sensors of the measured state, read that many
+    seconds late (:func:`~wmr_mujoco.model.actuators.with_sensors`). Neither is used by the
+    step loop yet (``docs/mujoco.md#native-dc-motor-and-delay``).
     """
-    key = repr((params, caster, wheel, timestep, ground, contact, payload, casters))
+    key = repr(
+        (params, caster, wheel, timestep, ground, contact, payload, casters, suspension,
+         native_motor, sensor_delay)
+    )  # fmt: skip
     keep = "..." not in key  # numpy elides long arrays in a repr: no key for those
     with _XML_LOCK:  # a Dask worker may run several runs in threads
         xml = _XML_CACHE.get(key) if keep else None
@@ -489,8 +600,13 @@ def to_xml(
         contact=contact,
         payload=payload,
         casters=casters,
+        suspension=suspension,
     )
     xml = str(root.to_xml_string(precision=_XML_PRECISION))
+    if native_motor is not None:
+        xml = with_native_motors(xml, native_motor)
+    if sensor_delay is not None:
+        xml = with_sensors(xml, sensor_delay, timestep)
     if keep:
         with _XML_LOCK:
             _XML_CACHE[key] = xml
@@ -517,6 +633,9 @@ def build_model(
     contact: ContactSettings = CONTACT,
     payload: Payload | None = None,
     casters: int = 2,
+    suspension: Suspension = "sprung",
+    native_motor: DcMotor | None = None,
+    sensor_delay: float | None = None,
 ) -> mujoco.MjModel:
     """Compiled ``MjModel`` of :func:`build_mjcf`, compiled from the XML of :func:`to_xml`."""
     xml = to_xml(
@@ -528,6 +647,9 @@ def build_model(
         contact=contact,
         payload=payload,
         casters=casters,
+        suspension=suspension,
+        native_motor=native_motor,
+        sensor_delay=sensor_delay,
     )
     return mujoco.MjModel.from_xml_string(xml)
 

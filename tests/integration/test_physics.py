@@ -1,14 +1,16 @@
-"""Physics beyond the paper (issue 14): ground, slip, payload, motors, encoders, new keys.
+"""Physics beyond the paper: support, ground, slip, payload, motors, encoders, new keys.
 
-Each test has a known truth and a stated tolerance: Coulomb friction against the floor's
-grip, statics on a slope, the mass a released payload takes with it, a DC motor's
-speed-torque line, the quantization bound of an encoder, and a one-line refusal for every
-new key out of its range.
+Each test has a known truth and a stated tolerance: a wheel's grip from the statics of its
+load, Coulomb friction against the floor's grip, statics on a slope, the mass a released
+payload takes with it, a DC motor's speed-torque line (hand-written and MuJoCo's own), the
+quantization bound of an encoder, a one-line refusal for every new key out of its range,
+and the figures of docs/physics.md against a fresh computation.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -157,8 +159,8 @@ def _open_loop_slip(ground: Ground, tau: float, seconds: float = 1.0) -> tuple[f
 
 
 def test_slip_is_near_zero_on_the_floor_and_large_on_ice_under_the_same_torques() -> None:
-    """2 N m per wheel asks 13 N of traction of each: the floor's grip (friction 1, about
-    150 N of load per wheel) gives it, ice (0.05, about 7 N) does not."""
+    """2 N m per wheel asks 13 N of traction of each: the floor's grip (friction 1, 98 N of
+    load per wheel at rest, support.static_loads) gives it, ice (0.05, 4.9 N) does not."""
     floor, floor_lateral = _open_loop_slip(Ground(), 2.0)
     ice, ice_lateral = _open_loop_slip(ICE, 2.0)
     assert floor < 1e-3
@@ -177,6 +179,124 @@ def test_the_analytic_plant_never_slips_and_mujoco_slips_on_the_ice_patch() -> N
     assert max(mj["slip_ratio_time_above_s"]) > 0.1
     plain = runner.run(scn.with_overrides({"ground.regions": []}), plant="mujoco").summary
     assert max(mj["slip_ratio_time_above_s"]) > 3 * max(plain["slip_ratio_time_above_s"])
+
+
+# --------------------------------------------------------------------------- support
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+import support_loads  # noqa: E402  (scripts/support_loads.py: the measurement of docs/physics.md)
+
+
+@pytest.mark.parametrize("mu", [0.3, 1.0])
+@pytest.mark.parametrize("caster", ["ball", "swivel"])
+def test_a_wheel_slips_at_the_grip_of_its_load_which_the_demand_does_not_raise(
+    caster: str, mu: float
+) -> None:
+    """Both wheel torques ramped from 0.8 to 1.6 grips (``mu N0 r``, ``N0`` the wheel's
+    load at rest, read from mj_contactForce): the wheel starts to slip within 1 to 1.06
+    grips (1.4 % of the torque spins the wheel up with the robot), and its load from 0.9
+    grips to the slip changes by no more than the chassis' balance explains
+    (``support.transfer_bound``: the casters' moment changes by twice the torque change;
+    Pc at the axle's height adds no inertial moment), with 0.5 N of slack."""
+    b = support_loads.breakaway(support_loads.Candidate(caster=caster), mu)
+    assert 1.0 <= b.factor <= 1.06
+    assert b.within, (b.change, b.bound)
+
+
+@pytest.mark.parametrize("mu", [0.3, 1.0])
+def test_with_the_casters_rigid_the_demand_raised_the_grip(mu: float) -> None:
+    """The same ramp on the previous model (the casters fixed to the chassis, statically
+    indeterminate): MuJoCo moves load from the casters onto the wheels as the torque rises,
+    and the wheel does not slip up to 1.6 grips (what the test above fails on)."""
+    b = support_loads.breakaway(support_loads.Candidate("rigid"), mu)
+    assert b.factor == math.inf
+    assert b.change > 25.0 and not b.within
+
+
+def test_one_rigid_caster_shows_the_load_transfer_the_balance_predicts() -> None:
+    """The determinate tripod (the wheels and one rigid front caster) takes the whole moment
+    change on its front caster: the wheel's load rises by dtau / x_front, within 0.5 N."""
+    b = support_loads.breakaway(support_loads.Candidate("rigid", casters=1), 1.0)
+    assert b.change == pytest.approx(b.predicted, abs=0.5)
+    assert b.predicted == pytest.approx(b.bound[1], rel=1e-12)
+    assert b.predicted > 5.0
+
+
+# --------------------------------------------------------------------------- native motor
+import native_motor  # noqa: E402  (scripts/native_motor.py: MuJoCo's dcmotor against motor_step)
+
+
+def test_mujoco_s_dcmotor_delivers_the_hand_written_motor_s_torque_below_its_limits() -> None:
+    """The same 5 N m command for 1 s through motor_step and through the native dcmotor
+    (L = 0, the driver's back-EMF from the true speed): the same wheel torque and current,
+    to 1e-9."""
+    r = native_motor.compare(native_motor.CASES["below the limits"])
+    assert r["torque_diff_Nm"] < 1e-9 and r["current_diff_A"] < 1e-9
+
+
+def test_both_dc_motors_end_on_their_speed_torque_line() -> None:
+    """At full voltage (6 V) both motors drive the wheels to the no-load speed V / K: with
+    k_t = k_e both to V / (k_e N); with k_t != k_e MuJoCo's K is the geometric mean
+    N sqrt(k_t k_e) for torque and back-EMF alike, the hand-written motor's back-EMF k_e N
+    (the difference docs/mujoco.md states), within 0.2 %."""
+    same = native_motor.compare(native_motor.CASES["speed-torque line"])
+    p = native_motor.CASES["speed-torque line"].motor
+    no_load = p.voltage_limit / (p.back_emf_constant * p.gear_ratio)
+    assert same["speed_end_rad_s"] == pytest.approx([no_load, no_load], rel=2e-3)
+    diff = native_motor.compare(native_motor.CASES["k_t != k_e"])
+    q = native_motor.CASES["k_t != k_e"].motor
+    k_native = q.gear_ratio * math.sqrt(q.torque_constant * q.back_emf_constant)
+    assert diff["speed_end_rad_s"] == pytest.approx(
+        [q.voltage_limit / (q.back_emf_constant * q.gear_ratio), q.voltage_limit / k_native],
+        rel=2e-3,
+    )
+
+
+def test_mujoco_s_sensor_delay_is_the_sensor_model_s_after_the_delay() -> None:
+    """Pc measured 5 ms late by MuJoCo's delayed sensors and by the sensor model: equal to
+    1e-12 m once the delay has passed; before it MuJoCo's history reads zeros."""
+    d = native_motor.delay()
+    assert d["after_m"] < 1e-12
+    assert d["before_m"] > 0.5
+
+
+# --------------------------------------------------------------------------- the page's figures
+import physics_figures  # noqa: E402  (scripts/physics_figures.py: every figure of docs/physics.md)
+
+
+def test_the_physics_page_shows_the_figures_of_its_json() -> None:
+    """Every marked number and generated table of docs/physics.md is the one
+    docs/physics_figures.json holds (``python scripts/physics_figures.py --render``)."""
+    page = physics_figures.PAGE.read_text("utf-8")
+    figures = physics_figures.load_figures()
+    assert physics_figures.render(page, figures) == page
+    assert len(physics_figures.MARK.findall(page)) >= 60
+    tables = {
+        m[0]
+        for p in physics_figures.PAGES
+        for m in physics_figures.TABLE.findall(p.read_text("utf-8"))
+    }
+    assert tables == set(physics_figures.TABLES)
+
+
+def test_a_sample_of_the_physics_figures_matches_a_fresh_computation(tmp_path: Path) -> None:
+    """A sample of docs/physics_figures.json computed again: the support's rest load and
+    breakaway, the default contact setting at friction 0.3, the slip under 2 N m, the
+    encoders' resolution. The computations are deterministic: rel 1e-6 leaves room only for
+    the last bits of another platform's MuJoCo."""
+    f = physics_figures.load_figures()
+    chosen = f["support"]["candidates"][support_loads.CHOSEN]
+    cand = support_loads.CANDIDATES[support_loads.CHOSEN]
+    assert support_loads.rest_load(cand) == pytest.approx(chosen["rest_load_N"], rel=1e-6)
+    b = support_loads.breakaway(cand, 1.0)
+    assert b.factor == pytest.approx(chosen["mu=1"]["breakaway"]["factor"], rel=1e-9)
+    assert b.load == pytest.approx(chosen["mu=1"]["breakaway"]["load"], rel=1e-6)
+    m = physics_figures.contact_settings.measure(physics_figures.CONTACT, 0.3)
+    default = f["contact"]["table"]["default"]
+    assert m.slip_ratio == pytest.approx(default["slip"][1], rel=1e-6)
+    assert m.creep_mm_s == pytest.approx(default["creep_mm_s"][1], rel=1e-6)
+    assert physics_figures.slip(tmp_path) == pytest.approx(f["slip"], rel=1e-6)
+    enc = f["encoders"]
+    assert 2 * math.pi / (4096 * 1e-3) == pytest.approx(enc["resolution_rad_s"], rel=1e-12)
 
 
 # --------------------------------------------------------------------------- slope
@@ -515,10 +635,10 @@ def test_the_scene_draws_the_ground_and_the_payload_from_the_compiled_model() ->
 # --------------------------------------------------------------------------- validity
 def test_compare_says_from_when_the_analytic_prediction_drifts(tmp_path: Path) -> None:
     """On an ice patch of friction 0.1 the 1 s open-loop prediction of the plant's model
-    holds (within 0.3 mm) until the wheels reach the patch (t = 19.2 s) and drifts from
-    then on (the run diverges at 23.5 s); the same run without the patch holds throughout;
-    on a slope it drifts from the start. (At the bundled 0.15 the wheels creep by under
-    1 mm/s and the model holds.)"""
+    holds (within 0.6 mm, in the start-up's window; measured by scripts/physics_figures.py)
+    until the wheels reach the patch and drifts from then on (t = 19 s; the run diverges
+    at 22.9 s); the same run without the patch holds throughout; on a slope it drifts from
+    the start."""
 
     def report(name: str, sets: list[str]) -> dict[str, Any]:
         scn = config.load(name, ["sim.duration=26", *sets])
@@ -528,12 +648,12 @@ def test_compare_says_from_when_the_analytic_prediction_drifts(tmp_path: Path) -
 
     ice = report("ice-patch", ["ground.regions.0.friction=0.1"])
     assert 18.0 <= ice["open_loop"]["first_exceeded_s"] <= 20.0
-    assert max(ice["open_loop"]["position_error_m"][:18]) < 3e-4
+    assert max(ice["open_loop"]["position_error_m"][:18]) < 1e-3
     assert "drifts beyond 5 mm per 1 s window from t = " in ice["verdict"]
     assert any(19.0 < a < 20.0 for a, _ in ice["slipping_intervals_s"])
     flat = report("ice-patch", ["ground.regions=[]"])
     assert flat["open_loop"]["first_exceeded_s"] is None
-    assert flat["open_loop"]["max_m"] < 0.1 * VALIDITY_THRESHOLD_M
+    assert flat["open_loop"]["max_m"] < 0.2 * VALIDITY_THRESHOLD_M  # the start-up's window
     assert "holds within 5 mm" in flat["verdict"]
     slope = report("slope", [])
     assert slope["open_loop"]["first_exceeded_s"] == 0.0

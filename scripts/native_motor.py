@@ -35,7 +35,7 @@ from wmr_mujoco.model.ground import Ground
 from wmr_mujoco.params import RobotParams
 from wmr_mujoco.plant import MujocoPlant
 from wmr_mujoco.plant.motor import MotorParams, make_motor, motor_step, steady_torque
-from wmr_mujoco.sim.sensor import Encoders, encoders, make_sensor, sense
+from wmr_mujoco.sim.sensor import NO_COUNTS, EncoderReading, encoders, make_sensor, sense
 
 PAPER = RobotParams()
 GRIP = Ground(friction=5.0)
@@ -86,15 +86,20 @@ def hand_written(case: Case) -> Trace:
     plant = MujocoPlant(build_model(PAPER, ground=GRIP), d=PAPER.d)
     plant.reset()
     m = make_motor(case.motor)
+    currents = (0.0, 0.0)
     n = round(case.seconds / DT)
     out = np.zeros((n, 3))
     sensor = make_sensor(0, False, cpr=case.encoder_cpr)  # the sensor model's encoders
+    memory = NO_COUNTS
     for k in range(n):
         r = plant.read()
         omega = (r.wheel_speed_r, r.wheel_speed_l)
-        enc = encoders(sensor, r.wheel_angle_r, r.wheel_angle_l, *omega, DT)
-        hat = (enc.omega_r, enc.omega_l)
-        a = motor_step(m, case.torque, case.torque, hat[0], hat[1], omega[0], omega[1], DT)
+        enc, memory = encoders(
+            sensor.encoders, memory, r.wheel_angle_r, r.wheel_angle_l, *omega, DT
+        )
+        a, currents = motor_step(
+            m, currents, case.torque, case.torque, enc.omega_r, enc.omega_l, *omega, DT
+        )
         plant.set_torques((a.tau_r, a.tau_l))
         plant.step()
         out[k] = (a.tau_r, a.amp_r, plant.read().wheel_speed_r)
@@ -155,7 +160,7 @@ def delay(seconds: float = 0.005, duration: float = 1.0) -> dict[str, Any]:
     for k in range(round(duration / DT)):
         r = plant.read()
         (x, y, _), _ = sense(
-            sensor, k, r.x, r.y, r.phi, r.u, r.w, Encoders(0, 0, 0, 0), np.zeros(5)
+            sensor, k, r.x, r.y, r.phi, r.u, r.w, EncoderReading(0, 0, 0, 0), np.zeros(5)
         )
         mujoco.mj_forward(model, plant.data)  # the sensors of this state
         nx, ny = plant.data.sensordata[pos : pos + 2]

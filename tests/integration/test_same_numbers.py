@@ -1,11 +1,12 @@
-"""The paper's scenarios keep their numbers: a fingerprint taken before the architecture
-rewrite (issue 11) holds every later change to the same rows.
+"""The paper's scenarios keep their numbers: a stored fingerprint holds every change that
+is not meant to move them to the same rows.
 
 ``tests/data/same_numbers.json`` holds, for each of the first version's bundled scenarios on
 both plants, the rows at six times of its first 5 s and the 5 s summary. It was written by
-``python scripts/same_numbers.py fingerprint`` and checked equal, to the bit, to the rows
-the code before the rewrite produced. New effects are off by default, so they must not move
-these numbers; a change that means to must rewrite the fingerprint and say why.
+``python scripts/same_numbers.py fingerprint``. Effects beyond the paper are off by default,
+so they must not move these numbers; a change that means to (the casters' sprung support
+did: it moves every MuJoCo case, and ``robot.suspension = "rigid"`` gives the rows before it)
+rewrites the fingerprint and says why in its commit.
 
 Tolerance: under the MuJoCo release that wrote the fingerprint (each case names it),
 1e-9 relative (1e-12 absolute): the numbers are deterministic on one machine; the slack only

@@ -101,6 +101,13 @@ def held_interrupts() -> Iterator[Callable[[], int | None]]:
             signal.signal(s, handler)
 
 
+def noted() -> bool:
+    """Whether the :func:`held_interrupts` block open now has noted a signal (from any
+    thread: the interpreted step loop asks it every step, so that a slow Python
+    controller's run stops within a step of Ctrl-C)."""
+    return bool(_held and _held[-1])
+
+
 @contextmanager
 def deferred_interrupts() -> Iterator[None]:
     """Hold :data:`HELD` signals arriving inside the block and deliver the first one after

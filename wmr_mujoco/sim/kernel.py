@@ -37,6 +37,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from wmr_mujoco import interrupts
 from wmr_mujoco.reference import reference_block
 from wmr_mujoco.sim import loop
 
@@ -157,6 +158,7 @@ def fingerprint(objects: dict[str, Any]) -> str:
     # How the seams and borrowed values compile is part of what is compiled.
     h.update(inspect.getsource(_overload_seam).encode())
     h.update(inspect.getsource(_overload_borrowed).encode())
+    h.update(inspect.getsource(_overload_noted).encode())
     for key in sorted(objects):
         obj = objects[key]
         if isinstance(obj, (types.FunctionType, type)):
@@ -240,12 +242,23 @@ def _overload_borrowed() -> None:
         return impl
 
 
+def _overload_noted() -> None:
+    """:func:`~wmr_mujoco.interrupts.noted` compiled: never (a compiled chunk is over within
+    milliseconds; its driver looks for Ctrl-C between chunks)."""
+    from numba.extending import overload
+
+    @overload(interrupts.noted, inline="always")
+    def typing() -> Any:
+        return lambda: False
+
+
 def _register(objects: dict[str, Any]) -> None:
     from numba.extending import register_jitable
 
     if loop.borrowed not in _REGISTERED:
-        _REGISTERED.add(loop.borrowed)
+        _REGISTERED.update((loop.borrowed, interrupts.noted))
         _overload_borrowed()
+        _overload_noted()
 
     for obj in objects.values():
         if not isinstance(obj, types.FunctionType) or obj in _REGISTERED:

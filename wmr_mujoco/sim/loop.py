@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from wmr_mujoco.control.protocol import ControlOutput, control_step
 from wmr_mujoco.disturbances import Table, table_block
+from wmr_mujoco.interrupts import noted
 from wmr_mujoco.plant.arrays import PlantMemory, Reading
 from wmr_mujoco.plant.drive import actuate, advance, events, problem, read
 from wmr_mujoco.plant.motor import Actuation, Currents, motor_step
@@ -59,6 +60,8 @@ class Stop(IntEnum):
     """A torque exceeded ``sim.max_torque``."""
     WARNING = 4
     """MuJoCo raised a warning (an unstable simulation)."""
+    INTERRUPTED = 5
+    """Ctrl-C (or SIGTERM, SIGHUP) was noted: the run stops here, every row run kept."""
 
 
 class Limits(NamedTuple):
@@ -186,6 +189,9 @@ def run_steps(
     code = Stop.OK
     k = 0
     while k < n:
+        if noted():  # a slow Python controller's chunk stops at once (compiled: never true)
+            code = Stop.INTERRUPTED
+            break
         j = k * substeps
         t = (k0 + k) * control_dt
         reading, cmd, act, state = control_period(

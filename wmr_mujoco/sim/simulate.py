@@ -201,6 +201,7 @@ class Member:
         self.k = 0
         self.code = Stop.OK
         self.stopped: RecorderError | None = None
+        self.cut = False  # Ctrl-C stopped the run inside a chunk
         self.wall = 0.0
 
     def setup(self) -> Setup:
@@ -211,7 +212,8 @@ class Member:
     @property
     def running(self) -> bool:
         """Whether the run has steps left and nothing stopped it."""
-        return self.k < self.n_steps and self.code == Stop.OK and self.stopped is None
+        return (self.k < self.n_steps and self.code == Stop.OK and self.stopped is None
+                and not self.cut)  # fmt: skip
 
     def key(self) -> tuple[Any, ...]:
         """What members stepped by one call must share: the numba types of everything the
@@ -257,7 +259,10 @@ class Member:
             self.stopped = exc
         else:
             self.k += done
-            self.code = Stop(code)
+            if code == Stop.INTERRUPTED:  # noted inside a slow Python controller's chunk
+                self.cut = True
+            else:
+                self.code = Stop(code)
         self.wall += wall + _time.perf_counter() - t0
 
     def finish(self, interrupted: bool) -> SimResult:
@@ -266,9 +271,8 @@ class Member:
         if self.compiled:
             self.controller.state = self.state.controller  # type: ignore[attr-defined]
         code = Stop.OK if self.stopped is not None else self.code
-        interrupted = self.stopped is not None or (
-            interrupted and code == Stop.OK and self.k < self.n_steps
-        )
+        interrupted = (self.stopped is not None or self.cut
+                       or (interrupted and code == Stop.OK and self.k < self.n_steps))  # fmt: skip
         diverged = code != Stop.OK
         options = self.options
         reason = _reason(code, self.last_row, self.plant, options) if diverged else None

@@ -1,43 +1,46 @@
-"""Measure the cost of every layer of the testbed against bare MuJoCo, in one process.
+"""Measure the cost of every layer of the testbed against bare MuJoCo, in one run.
 
     python scripts/bench.py [--reps 5] [--duration 20] [--json bench.json] [--quick]
+                            [--population-runs 256] [--small-batch-runs 32] [--batch-only]
 
-Prints a table and (with --json) a JSON file of:
+Prints a table of rows and the targets they are held to, and (with --json) writes both
+(``rows``: id, label, value, unit, ratio; ``targets``: statement, value, bound, met) with
+the raw measures, from which ``docs/performance.md`` is rendered. The rows:
 
   (a) a bare ``mj_step`` loop on models/scene.xml with constant controls;
   (a2) the same loop compiled with numba, calling MuJoCo's C ``mj_step`` directly (what the
       compiled step loop pays for the physics; the difference to (a) is the Python binding);
   (b) the paper-disturbance closed loop on MuJoCo, no logging (the runner's default,
-      compiled step loop), and (b0) the same on the plain Python step loop; (b1) (b) with
-      ``mj_step`` replaced by a C function that does nothing, in a fresh process: what the
-      step loop itself costs (controller, sensor, row, checks, metrics, chunking);
+      compiled step loop), and (b0) the same on the plain Python step loop (a Python
+      plugin's path); (b1) (b) with ``mj_step`` replaced by a C function that does nothing,
+      in a fresh process: the step loop's own work (controller, sensor, reference,
+      disturbance, row, checks, metrics, chunking); (b2) (b) with the documented compiled
+      plugin controller (``docs/examples/compiled_plugin``), its ratio to ``asmc``'s;
   (c) the same with the full MCAP log (until the log is closed and indexed), and (c0) on
       the plain loop; (c') its steady-state cost per step, from runs of ``--duration`` and
       three times that (the writer process's start and the log's close cancel); (c60) the
       whole-run figure of (c) for a 60 s run (the paper's duration); (c1) as (c') with the
       log written in the simulating process (no writer process); (c60f) the same
-      in a fresh process, as ``wmr run`` does it (there the writer process starts while the
-      model and the reference are built; in one process, later runs find the reference
-      built and wait for the writer);
+      in a fresh process, as ``wmr run`` does it;
   (d) the same on the analytic plant;
-  (e) a whole ``wmr batch`` command in a fresh process (start-up, planning, runs, CSV,
-      summary and heat maps included) of ``--batch-runs`` runs (a grid of ``robot.m_c`` x
-      ``robot.I_c`` on ``paper-uncertain``, MuJoCo, 20 s each) on one worker per core:
-      robot-steps per second of wall time, against native ``mujoco.rollout`` open-loop
-      throughput on the same model (the batch's MJCF) with as many threads; and the sum
-      of the runs' own step-loop times over the workers, what the command would reach if
-      nothing but its step loops cost time;
+  (p) a population of ``--population-runs`` runs x 20 s (a grid of ``robot.m_c`` x
+      ``robot.I_c`` on ``paper-uncertain``) stepped in this process on a thread per core
+      (members built first and timed apart: (p_build), (p_memory)), against native
+      ``mujoco.rollout`` on the same model and threads;
+  (e), (e32) whole ``wmr batch`` commands of ``--population-runs`` and
+      ``--small-batch-runs`` runs x 20 s in a fresh process (start-up, planning, runs, store,
+      CSV, summary and heat maps included), robot-steps per second against native rollout;
+      (e_loops) the runs' own step loops spread over the workers;
   (e2) the wall time of a whole ``wmr batch`` command of 2 runs of 0.1 s (what a small
       sweep costs beyond its runs);
-  (f) peak memory of a 60 s run against a 600 s run (simulated time), logging on;
-  (g) the log of the 60 s run: its size (MB per simulated second) and the time of
-      ``recording.load`` reading it back; and two lossless floors of its size, from its
-      own rows (:func:`log_floors`).
+  (t) a whole ``wmr tune`` command: trials per minute;
+  (f) peak memory of a logged 60 s run and a 600 s run;
+  (g) the log of the 60 s run: its size, a lossless floor of it (:func:`log_floors`), and
+      the time of ``recording.load`` reading it back.
 
-and the ratios (b)/(a), (c)/(a), (e)/native. Every time is the median of ``--reps``
-repetitions. Times are per physics step (here one control step = one physics step).
-Nothing here asserts a time: this script reports; the targets of issues 11 and 12 are compared
-in its last lines.
+Every time is the median of ``--reps`` repetitions (whole commands of half as many). Times
+are per physics step (here one control step = one physics step). Nothing here asserts a
+time: this script reports.
 """
 
 from __future__ import annotations
@@ -57,6 +60,9 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from bench_population import plugin_against_builtin, population_in_process, tune_rate
+
+from wmr_mujoco.interrupts import usable_cpus
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "models" / "scene.xml"
@@ -388,16 +394,14 @@ print(hwm, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 
 
 def bench_batch(reps: int, runs: int, workers: int) -> dict[str, Any]:
-    """(e) and (e2): whole ``wmr batch`` commands and native rollout, medians of ``reps``."""
+    """(e) whole ``wmr batch`` commands of ``runs`` x 20 s and native rollout, medians of
+    ``reps``."""
     duration = 20.0
     vary = batch_grid(runs)
     steps = runs * round(duration / 0.001)
     xml = batch_model_xml()
-    # numba's cache is warm, as for a user (5 s: a shorter run would step interpreted).
-    whole_batch(["--vary", "robot.m_c=20"], 5.0, 1)
     walls = [whole_batch(vary, duration, workers) for _ in range(reps)]
     natives = [native_rollout(runs, round(duration / 0.001), workers, xml) for _ in range(reps)]
-    small = [whole_batch(["--vary", "robot.m_c=20,40"], 0.1, workers)[0] for _ in range(reps)]
     wall = statistics.median(w for w, _, _ in walls)
     native = statistics.median(natives)
     e = steps / wall
@@ -408,49 +412,41 @@ def bench_batch(reps: int, runs: int, workers: int) -> dict[str, Any]:
         "runs": runs,
         "steps": steps,
         "workers": workers,
-        "e_whole_batch_steps_per_s": e,
-        "e_whole_batch_wall_s": wall,
-        "e_runs_only_s": statistics.median(r for _, r, _ in walls),
-        "e_step_loops_s": loops,
-        "e_step_loops/native": steps / loops / native,
+        "whole_batch_steps_per_s": e,
+        "whole_batch_wall_s": wall,
+        "runs_only_s": statistics.median(r for _, r, _ in walls),
+        "step_loops_s": loops,
+        "step_loops/native": steps / loops / native,
         "native_rollout_steps_per_s": native,
-        "e/native": e / native,
-        "e2_small_batch_wall_s": statistics.median(small),
-        "samples": {"e_wall_s": [w for w, _, _ in walls],
-                    "e_runs_only_s": [r for _, r, _ in walls],
-                    "e_step_loops_s": [s / workers for _, _, s in walls],
-                    "native_steps_per_s": natives, "e2_wall_s": small},
+        "whole/native": e / native,
+        "samples": {"wall_s": [w for w, _, _ in walls],
+                    "runs_only_s": [r for _, r, _ in walls],
+                    "step_loops_s": [s / workers for _, _, s in walls],
+                    "native_steps_per_s": natives},
     }  # fmt: skip
 
 
-def print_batch(r: dict[str, Any]) -> None:
-    cores, runs = r["workers"], r["runs"]
-    rows = [
-        (f"(e) whole `wmr batch`, {runs} runs x 20 s, {cores} workers",
-         f"{r['e_whole_batch_steps_per_s']:8.0f} steps/s", f"x{r['e/native']:.2f}"),
-        (f"    its wall time (runs alone: {r['e_runs_only_s']:.1f} s)",
-         f"{r['e_whole_batch_wall_s']:8.2f} s", ""),
-        ("    its runs' own step loops, spread over the workers",
-         f"{r['e_step_loops_s']:8.2f} s", f"x{r['e_step_loops/native']:.2f}"),
-        (f"    native rollout, {cores} threads, same model",
-         f"{r['native_rollout_steps_per_s']:8.0f} steps/s", "x1.00"),
-        ("(e2) whole `wmr batch`, 2 runs x 0.1 s", f"{r['e2_small_batch_wall_s']:8.2f} s", ""),
-    ]  # fmt: skip
-    for label, value, ratio in rows:
-        print(f"{label:<52} {value:>18}   {ratio}")
-
-
-def batch_targets(r: dict[str, Any]) -> str:
-    e, e2 = r["e/native"], r["e2_small_batch_wall_s"]
-    # What 0.6 x native leaves for everything but the step loops; a whole batch of two
-    # 0.1 s runs (e2) is that everything (start-up, plan, store, figures) nearly alone.
-    budget = r["steps"] / (0.6 * r["native_rollout_steps_per_s"]) - r["e_step_loops_s"]
-    return (
-        f"  whole batch >= 0.6 x native rollout: (e) {e:.2f} {'met' if e >= 0.6 else 'NOT met'} "
-        f"(its runs' step loops alone {r['e_step_loops/native']:.2f}: 0.6 x leaves "
-        f"{budget:.2f} s for the rest of the command, where (e2) takes {e2:.2f} s); "
-        f"small batch < 1.5 s: (e2) {e2:.2f} s {'met' if e2 < 1.5 else 'NOT met'}"
+def small_batch(reps: int, workers: int) -> float:
+    """(e2) the wall time (s) of a whole ``wmr batch`` of 2 runs of 0.1 s, median of ``reps``."""
+    return statistics.median(
+        whole_batch(["--vary", "robot.m_c=20,40"], 0.1, workers)[0] for _ in range(reps)
     )
+
+
+def row(
+    rid: str, label: str, value: float, unit: str, ratio: float | None = None
+) -> dict[str, Any]:
+    """A row of the bench: what it measures, its value and, where there is one, its ratio."""
+    return {"id": rid, "label": label, "value": value, "unit": unit, "ratio": ratio}
+
+
+def target(
+    statement: str, value: float, bound: float, *, at_most: bool, note: str = ""
+) -> dict[str, Any]:
+    """A target of the bench: its statement, the measured value, the bound, met or not."""
+    met = value <= bound if at_most else value >= bound
+    return {"statement": statement, "value": value, "bound": bound,
+            "at_most": at_most, "met": met, "note": note}  # fmt: skip
 
 
 def main() -> None:
@@ -460,31 +456,70 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--quick", action="store_true", help="fewer reps and shorter runs")
     ap.add_argument("--no-memory", action="store_true", help="skip (f)")
-    ap.add_argument("--batch-runs", type=int, default=32, help="runs of (e), a multiple of 4")
-    ap.add_argument("--batch-only", action="store_true", help="only (e) and (e2)")
+    ap.add_argument("--population-runs", type=int, default=256, help="runs of (p) and (e)")
+    ap.add_argument("--small-batch-runs", type=int, default=32, help="runs of (e32)")
+    ap.add_argument("--batch-only", action="store_true", help="only (p), (e), (e32), (e2), (t)")
     args = ap.parse_args()
     reps, duration = (3, 5.0) if args.quick else (args.reps, args.duration)
+    big, small = args.population_runs, args.small_batch_runs
     if args.quick:
-        args.batch_runs = min(args.batch_runs, 8)
-    cores = os.cpu_count() or 1
+        big, small = min(big, 32), min(small, 8)
+    cores = usable_cpus()
     n = round(duration * 1000)
+    machine = {"cpu": platform.processor() or platform.machine(), "cores": cores,
+               "python": platform.python_version(), "mujoco": mujoco.__version__,
+               "numpy": np.__version__, "load_average": os.getloadavg()}  # fmt: skip
+    rows: list[dict[str, Any]] = []
+    targets: list[dict[str, Any]] = []
+    res: dict[str, Any] = {"machine": machine, "rows": rows, "targets": targets}
+    # numba's cache is warm, as for a user (5 s: a shorter run would step interpreted).
+    whole_batch(["--vary", "robot.m_c=20"], 5.0, 1)
+    bench_reps = max(1, reps // 2)
+    pop = population_in_process(big, 20.0, cores, bench_reps)
+    e = bench_batch(bench_reps, big, cores)
+    e32 = bench_batch(bench_reps, small, cores)
+    e2 = small_batch(reps, cores)
+    tune = tune_rate(cores)
+    res["population"], res["batch"], res["batch_small"], res["tune"] = pop, e, e32, tune
+    res["small_batch_wall_s"] = e2
+    batch_rows = [
+        row("p", f"a population of {big} runs x 20 s in process, {cores} threads",
+            pop["steps_per_s"], "steps/s", pop["ratio"]),
+        row("p_build", "    building each run of it (MJCF, model, reference)",
+            pop["build_ms_per_run"], "ms/run"),
+        row("p_memory", "    memory each run of it holds (no rows kept)",
+            pop["memory_mib_per_run"], "MiB/run"),
+        row("e", f"whole `wmr batch`, {big} runs x 20 s, {cores} workers",
+            e["whole_batch_steps_per_s"], "steps/s", e["whole/native"]),
+        row("e_loops", "    its runs' own step loops, spread over the workers",
+            e["step_loops_s"], "s", e["step_loops/native"]),
+        row("e32", f"whole `wmr batch`, {small} runs x 20 s, {cores} workers",
+            e32["whole_batch_steps_per_s"], "steps/s", e32["whole/native"]),
+        row("native", f"native rollout, {cores} threads, same model",
+            e["native_rollout_steps_per_s"], "steps/s", 1.0),
+        row("e2", "whole `wmr batch`, 2 runs x 0.1 s", e2, "s"),
+        row("t", "whole `wmr tune`, 8 trials x 2 plants x 10 s", tune["trials_per_minute"],
+            "trials/min"),
+    ]  # fmt: skip
+    batch_targets = [
+        target(f"a population of {big} runs x 20 s in process >= 0.85 x native rollout",
+               pop["ratio"], 0.85, at_most=False),
+        target(f"a whole `wmr batch` of {big} runs x 20 s >= 0.75 x native rollout",
+               e["whole/native"], 0.75, at_most=False),
+        target(f"a whole `wmr batch` of {small} runs x 20 s >= 0.5 x native rollout",
+               e32["whole/native"], 0.5, at_most=False),
+        target("a whole `wmr batch` of 2 runs x 0.1 s <= 1.25 s", e2, 1.25, at_most=True),
+    ]  # fmt: skip
     if args.batch_only:
-        batch = bench_batch(max(1, reps // 2), args.batch_runs, cores)
-        print(f"machine: {cores} cores; load average {os.getloadavg()[0]:.2f}")
-        print_batch(batch)
-        print(batch_targets(batch))
-        if args.json:
-            args.json.write_text(json.dumps({"batch": batch}, indent=2) + "\n")
+        rows.extend(batch_rows)
+        targets.extend(batch_targets)
+        _report(res, reps, duration, args.json)
         return
-
-    res: dict[str, Any] = {"machine": {
-        "cpu": platform.processor() or platform.machine(), "cores": cores,
-        "python": platform.python_version(), "mujoco": mujoco.__version__,
-        "numpy": np.__version__, "load_average": os.getloadavg()}}  # fmt: skip
     a, a_all = median_of(reps, lambda: bare_mj_step(n))
     a2, a2_all = median_of(reps, lambda: bare_mj_step_compiled(n))
     b, b_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=False))
     b1 = loop_without_physics(duration, reps)
+    plugin = plugin_against_builtin(duration, reps)
     c, c_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=True))
     cm, cm_all = median_of(reps, lambda: logged_marginal(duration))
     c1, c1_all = median_of(reps, lambda: logged_in_process(duration))
@@ -498,100 +533,69 @@ def main() -> None:
     )
     d, d_all = median_of(reps, lambda: closed_loop(duration, plant="analytic", log=False))
     g = log_size_and_load(60.0, reps)
-    batch = bench_batch(max(1, reps // 2), args.batch_runs, cores)
-    res["per_step_us"] = {
-        "a_bare_mj_step": a * 1e6,
-        "a2_bare_mj_step_compiled": a2 * 1e6,
-        "b_closed_loop_mujoco": b * 1e6,
-        "b1_closed_loop_without_physics": b1 * 1e6,
-        "c_closed_loop_mujoco_logged": c * 1e6,
-        "c_marginal_closed_loop_mujoco_logged": cm * 1e6,
-        "c1_marginal_closed_loop_mujoco_logged_in_process": c1 * 1e6,
-        "c60_closed_loop_mujoco_logged_60s_run": c60 * 1e6,
-        "c60f_closed_loop_mujoco_logged_60s_run_fresh_process": c60f * 1e6,
-        "b0_closed_loop_mujoco_plain_loop": b0 * 1e6,
-        "c0_closed_loop_mujoco_logged_plain_loop": c0 * 1e6,
-        "d_closed_loop_analytic": d * 1e6,
-    }
+    res["plugin"], res["log_60s"] = plugin, g
     res["samples_us"] = {k: [v * 1e6 for v in vs] for k, vs in
                          {"a": a_all, "a2": a2_all, "b": b_all, "c": c_all,
                           "c_marginal": cm_all, "c1": c1_all, "c60": c60_all, "c60f": c60f_all,
-                          "b0": b0_all, "c0": c0_all,
-                          "d": d_all}.items()}  # fmt: skip
-    res["batch"] = batch
-    res["log_60s"] = g
-    res["ratios"] = {"b/a": b / a, "c/a": c / a, "c_marginal/a": cm / a, "c60/a": c60 / a,
-                     "c60f/a": c60f / a,
-                     "b/a2": b / a2,
-                     "c/a2": c / a2,
-                     "b0/a": b0 / a, "c0/a": c0 / a, "e/native": batch["e/native"]}  # fmt: skip
+                          "b0": b0_all, "c0": c0_all, "d": d_all}.items()}  # fmt: skip
+    us = 1e6
+    rows.extend([
+        row("a", "bare mj_step loop", a * us, "us/step", 1.0),
+        row("a2", "bare mj_step loop, compiled", a2 * us, "us/step", a2 / a),
+        row("b", "closed loop, MuJoCo", b * us, "us/step", b / a),
+        row("b1", "the same, mj_step a no-op: the loop's own work", b1 * us, "us/step", b1 / a),
+        row("b2", "the documented compiled plugin controller, closed loop", plugin["plugin_us"],
+            "us/step", plugin["ratio"]),
+        row("c", "closed loop, MuJoCo, full MCAP log", c * us, "us/step", c / a),
+        row("c'", "the same, steady state (marginal)", cm * us, "us/step", cm / a),
+        row("c1", "the same, log written in process", c1 * us, "us/step", c1 / a),
+        row("c60", "the same, whole 60 s run", c60 * us, "us/step", c60 / a),
+        row("c60f", "whole 60 s run, fresh process", c60f * us, "us/step", c60f / a),
+        row("b0", "closed loop, plain Python loop (a Python plugin's path)", b0 * us, "us/step",
+            b0 / a),
+        row("c0", "the same with the full log", c0 * us, "us/step", c0 / a),
+        row("d", "closed loop, analytic plant", d * us, "us/step", d / a),
+        row("g", "log of the 60 s run", g["mb"], "MB"),
+        row("g_floor", "    lossless floor, a message a step", g["per_step_mb"], "MB"),
+        row("g_load", "    recording.load of it", g["load_s"], "s"),
+        *batch_rows,
+    ])  # fmt: skip
+    targets.extend([
+        target("the loop's own work (b1) <= 1.0 us a step", b1 * us, 1.0, at_most=True),
+        target("a compiled plugin controller <= 1.3 x the per-step cost of asmc",
+               plugin["ratio"], 1.3, at_most=True),
+        target("the logged closed loop, steady state (c') <= 1.5 x bare mj_step", cm / a, 1.5,
+               at_most=True),
+        target("a whole logged 60 s run in a fresh process (c60f) <= 2.5 x bare mj_step",
+               c60f / a, 2.5, at_most=True),
+        target("the 60 s log <= 12 MB", g["mb"], 12.0, at_most=True,
+               note=f"its lossless floor, a message a step: {g['per_step_mb']:.1f} MB"),
+        target("recording.load of the 60 s log < 1 s", g["load_s"], 1.0, at_most=True),
+        *batch_targets,
+    ])  # fmt: skip
     if not args.no_memory:
         short, long = peak_memory_mb(60.0), peak_memory_mb(600.0)
-        from wmr_mujoco.signals import WIDTH
+        res["memory"] = {"run_60s": short, "run_600s": long}
+        rows.append(row("f", "peak RSS of a logged 60 s run", short["run_mib"], "MiB"))
+        rows.append(row("f600", "peak RSS of a logged 600 s run", long["run_mib"], "MiB"))
+    _report(res, reps, duration, args.json)
 
-        kept = (600_000 - 60_000) * WIDTH * 8 / 2**20
-        res["memory"] = {"run_60s": short, "run_600s": long,
-                         "kept_arrays_growth_mib": kept}  # fmt: skip
 
-    print(f"machine: {cores} cores, {res['machine']['cpu']}, Python {platform.python_version()}, "
-          f"MuJoCo {mujoco.__version__}; load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+def _report(res: dict[str, Any], reps: int, duration: float, path: Path | None) -> None:
+    m = res["machine"]
+    print(f"machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, MuJoCo "
+          f"{m['mujoco']}; load average {m['load_average'][0]:.2f}")  # fmt: skip
     print(f"median of {reps} repetitions, {duration:g} s simulated at 1 ms\n")
-    rows = [
-        ("(a) bare mj_step loop", f"{a * 1e6:8.2f} us/step", "1.00"),
-        ("(a2) bare mj_step loop, compiled", f"{a2 * 1e6:8.2f} us/step", f"{a2 / a:.2f}"),
-        ("(b) closed loop, MuJoCo", f"{b * 1e6:8.2f} us/step", f"{b / a:.2f}"),
-        ("(b1) the same, mj_step a no-op", f"{b1 * 1e6:8.2f} us/step", f"{b1 / a:.2f}"),
-        ("(c) closed loop, MuJoCo, full MCAP log", f"{c * 1e6:8.2f} us/step", f"{c / a:.2f}"),
-        ("(c') the same, steady state (marginal)", f"{cm * 1e6:8.2f} us/step", f"{cm / a:.2f}"),
-        ("(c1) the same, log written in process", f"{c1 * 1e6:8.2f} us/step", f"{c1 / a:.2f}"),
-        ("(c60) the same, whole 60 s run", f"{c60 * 1e6:8.2f} us/step", f"{c60 / a:.2f}"),
-        ("(c60f) whole 60 s run, fresh process", f"{c60f * 1e6:8.2f} us/step", f"{c60f / a:.2f}"),
-        ("(b0) closed loop, plain Python loop", f"{b0 * 1e6:8.2f} us/step", f"{b0 / a:.2f}"),
-        ("(c0) the same with the full log", f"{c0 * 1e6:8.2f} us/step", f"{c0 / a:.2f}"),
-        ("(d) closed loop, analytic plant", f"{d * 1e6:8.2f} us/step", f"{d / a:.2f}"),
-    ]
-    for label, value, ratio in rows:
-        print(f"{label:<42} {value:>18}   x{ratio}")
-    print(
-        f"(g) log of the 60 s run: {g['mb']:.1f} MB ({g['mb_per_sim_s']:.3f} MB per simulated "
-        f"second); recording.load {g['load_s']:.2f} s (median of {reps})\n"
-        f"    lossless floors of its {g['columns_varying']} varying, distinct columns (of "
-        f"{g['columns']}): a message a step {g['per_step_mb']:.1f} MB, column by column "
-        f"{g['columnar_mb']:.1f} MB (zstd 19; no framing, index or scene)"
-    )
-    print_batch(batch)
-    if "memory" in res:
-        m = res["memory"]
-        s60, s600 = m["run_60s"], m["run_600s"]
-        print(f"(f) peak RSS, 60 s run: {s60['run_mib']:.0f} MiB (writer "
-              f"{s60['writer_mib']:.0f} MiB); 600 s run: {s600['run_mib']:.0f} MiB (writer "
-              f"{s600['writer_mib']:.0f} MiB); kept result arrays grow by "
-              f"{m['kept_arrays_growth_mib']:.0f} MiB")  # fmt: skip
-    print(f"\nagainst the compiled bare loop (a2): (b) x{b / a2:.2f}, (c) x{c / a2:.2f}")
-    print("targets (issue 11; first set by issue 7):")
-    print(
-        f"  logged closed loop <= 2.5 x bare per physics step: steady state (c')/(a) "
-        f"{cm / a:.2f} {'met' if cm / a <= 2.5 else 'NOT met'}; whole 60 s run in a fresh "
-        f"process (c60f)/(a) {c60f / a:.2f} {'met' if c60f / a <= 2.5 else 'NOT met'}; "
-        f"whole runs in one process (c60)/(a) {c60 / a:.2f}, (c)/(a) {c / a:.2f} "
-        "(each includes the log writer's start, which runner.run waits for beyond the "
-        "model build: ~0.4 s here)"
-    )
-    print("targets (issue 12):")
-    print(
-        f"  logged closed loop <= 1.5 x bare: (c')/(a) {cm / a:.2f}, (c60f)/(a) {c60f / a:.2f} "
-        f"(writer process), (c1)/(a) {c1 / a:.2f} (in process) "
-        f"{'met' if max(cm, c60f) / a <= 1.5 else 'NOT met'} (the unlogged loop (b)/(a) "
-        f"{b / a:.2f}, of which the loop's own work (b1)/(a) {b1 / a:.2f}); 60 s log <= 12 MB: "
-        f"{g['mb']:.1f} MB {'met' if g['mb'] <= 12 else 'NOT met'} (lossless floors "
-        f"{g['per_step_mb']:.1f} MB a message a step, {g['columnar_mb']:.1f} MB column by "
-        f"column); recording.load < 1 s: {g['load_s']:.2f} s "
-        f"{'met' if g['load_s'] < 1 else 'NOT met'}"
-    )
-    print(batch_targets(batch))
-    if args.json:
-        args.json.write_text(json.dumps(res, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    for r in res["rows"]:
+        ratio = f"x{r['ratio']:.2f}" if r["ratio"] is not None else ""
+        print(f"({r['id']}) {r['label']:<62} {r['value']:12.2f} {r['unit']:<10} {ratio}")
+    print("\ntargets:")
+    for t in res["targets"]:
+        note = f" ({t['note']})" if t["note"] else ""
+        print(f"  {t['statement']}: {t['value']:.2f} {'met' if t['met'] else 'NOT met'}{note}")
+    if path is not None:
+        path.write_text(json.dumps(res, indent=2) + "\n")
+        print(f"wrote {path}")
 
 
 if __name__ == "__main__":

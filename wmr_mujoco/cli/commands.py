@@ -92,6 +92,22 @@ def check_live_address(host: str, port: int) -> None:
             ) from None
 
 
+def check_camera(scn: Any) -> None:
+    """Refuse ``output.video`` where the run cannot be filmed (no OpenGL, no encoder, a
+    frame beyond the model's buffer), in one line, before the run starts."""
+    import mujoco
+
+    from wmr_mujoco import model as model_mod
+    from wmr_mujoco.recording import VideoError, VideoOptions, check_video
+
+    o = scn.output
+    options = VideoOptions(o["video_rate_hz"], o["video_width"], o["video_height"])
+    try:
+        check_video(mujoco.MjModel.from_xml_string(model_mod.to_xml(scn.robot)), options)
+    except VideoError as exc:
+        raise UserError(str(exc)) from None
+
+
 def disk_full_line(out: Path) -> str:
     """The one line for a run stopped by a full disk: what is kept and how to read it."""
     kept = [p.name for p in (out / "run.mcap", out / "summary.json") if p.exists()]
@@ -123,14 +139,21 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     from wmr_mujoco import config, outputs, runner
     from wmr_mujoco.analysis.figures import plot_run
 
-    # --plant is validated with the scenario (the analytic plant refuses what it cannot show)
-    sets = [*args.sets, *([f"sim.plant={args.plant}"] if args.plant else [])]
+    sets = [
+        *args.sets,
+        *(["output.video=true"] if args.video else []),
+        # --plant is validated with the scenario (the analytic plant refuses what it cannot
+        # show)
+        *([f"sim.plant={args.plant}"] if args.plant else []),
+    ]
     scn = config.load(args.scenario, sets, limits=limits_of(args))
     refuse_inert(scn)
     plant = scn.plant
     _, _, text = config.read_table(args.scenario)
     if args.live:
         check_live_address(scn.output["live_host"], scn.output["live_port"])
+    if scn.output["video"]:
+        check_camera(scn)
     created = not args.out or not outputs.exists(args.out)
     if args.out:
         lock = outputs.open_run_dir(args.out, force=args.force)
@@ -262,7 +285,7 @@ def cmd_layout(args: argparse.Namespace) -> int:
     output = outputs.prepare_file(args.output)
     if output.exists():
         raise UserError(f"-o {output}: exists already; refusing to overwrite it")
-    outputs.write_text(output, layout_text())  # whole or not at all
+    outputs.write_text(output, layout_text(args.kind))  # whole or not at all
     print(f"wrote {output}")
     return EXIT_OK
 
@@ -427,6 +450,20 @@ def check_resume(folder: Path, want: str, *, empty_ok: bool = False) -> None:
     )
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from wmr_mujoco.analysis.identify import IdentifyError, parse_params, parse_window
+    from wmr_mujoco.analysis.identify_report import identify_log
+
+    try:
+        params, window = parse_params(args.params), parse_window(args.window)
+        log = readable_log(args.log)
+        identify_log(log, args.out, params=params, window=window,
+                     refinement=not args.no_refine, echo=True)  # fmt: skip
+    except IdentifyError as exc:
+        raise UserError(str(exc)) from None
+    return EXIT_OK
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
     from wmr_mujoco.sweep import BatchOptions, run_batch
 
@@ -446,6 +483,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         save_logs=args.save_logs,
         plant=args.plant,
         echo=True,
+        identify=args.identify,
         **({} if args.max_runs is None else {"max_runs": args.max_runs}),
     )
     # One process at a time in a batch folder: run_batch's store holds it (and removes a
@@ -590,6 +628,7 @@ COMMANDS = {
     "batch": cmd_batch,
     "tune": cmd_tune,
     "compare": cmd_compare,
+    "identify": cmd_identify,
     "plot": cmd_plot,
     "recover": cmd_recover,
     "reproduce": cmd_reproduce,
@@ -621,6 +660,11 @@ IMPORTS: dict[str, tuple[str, ...]] = {
         "wmr_mujoco.sweep.stress",
     ),
     "compare": ("wmr_mujoco.analysis.compare",),
+    "identify": (
+        "wmr_mujoco.analysis.identify",
+        "wmr_mujoco.analysis.identify_report",
+        "wmr_mujoco.analysis.identify_sysid",
+    ),
     "plot": ("wmr_mujoco.analysis.figures",),
     "recover": (
         "wmr_mujoco.recording",

@@ -54,6 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default: a new folder under runs/)")
     p.add_argument("--plant", choices=("mujoco", "analytic"), help="override sim.plant")
     p.add_argument("--live", action="store_true", help="stream to Foxglove over WebSocket")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="film the run into the log (/camera) and video.mp4 (sets output.video)",
+    )
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     p.add_argument("--force", action="store_true", help="allow writing into a non-empty --out")
     p.add_argument(
@@ -85,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="run only what results.sqlite lacks")
     p.add_argument("--save-logs", action="store_true", help="write one MCAP log per run")
     p.add_argument("--plant", choices=("mujoco", "analytic"), help="override sim.plant")
+    p.add_argument(
+        "--identify",
+        action="store_true",
+        help="add the plant's m, I and d identified from each run (as wmr identify) to its row",
+    )
     _add_max_runs(p, "a plan")
 
     p = sub.add_parser(
@@ -157,6 +167,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="RUN.mcap")
     p.add_argument("--out", default=None, help="output folder (default: next to the log)")
 
+    p = sub.add_parser(
+        "identify",
+        help="estimate the plant's m, I and d from a log, with 95 % intervals",
+        description="Fit eq. 2 to the logged wheel torques and motion by least squares: the "
+        "plant's mass m, yaw inertia I about P0 and centre-of-mass offset d (optionally wheel "
+        "damping and a torque bias), each with a 95 % interval, beside the logged truth and "
+        "the controller's adaptive d_hat. Writes identify.json, identify.md and figures.",
+    )
+    p.add_argument("log", help="RUN.mcap")
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="m,I,d,...",
+        help="what to estimate, of m, I, d, damping, bias (default m,I,d); the rest are held "
+        "at the logged scenario's values",
+    )
+    p.add_argument(
+        "--window",
+        default=None,
+        metavar="T0:T1",
+        help="the part of the log to fit, in s (default: all of it; 10: or :30 leave one end)",
+    )
+    p.add_argument("--out", default=None, help="output folder (default: identify/ next to the log)")
+    p.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="skip the refinement with mujoco.sysid on the log's MuJoCo model",
+    )
+
     p = sub.add_parser("plot", help="the paper's figures from a log")
     p.add_argument("log", help="RUN.mcap")
     p.add_argument("--out", default=None, help="output folder (default: plots/ next to the log)")
@@ -173,6 +212,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("layout", help="write the Foxglove layout file")
     p.add_argument("-o", "--output", required=True, help="FILE.json")
+    p.add_argument(
+        "--kind",
+        choices=("paper", "realism"),
+        default="paper",
+        help="paper: the paper's questions (default); realism: slip, attitude, payload, motors",
+    )
 
     p = sub.add_parser("model", help="write the robot's MJCF")
     _add_set(p)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from wmr_mujoco.control.guard import GuardedController, PluginError, PluginFailure
-from wmr_mujoco.control.protocol import Controller, ControlOutput
+from wmr_mujoco.control.protocol import Controller, ControlOutput, StepController, control_step
 from wmr_mujoco.control.registry import (
     BUILTIN_CONTROLLERS,
     D_HAT_LAWS,
@@ -19,7 +19,7 @@ from wmr_mujoco.control.registry import (
 from wmr_mujoco.control.two_loop import (
     AdaptiveKinematicController,
     KinematicCommand,
-    TwoLoopConfig,
+    TwoLoop,
     TwoLoopController,
     TwoLoopState,
     two_loop_step,
@@ -39,11 +39,13 @@ __all__ = [
     "KinematicGains",
     "PluginError",
     "PluginFailure",
+    "StepController",
     "TorqueGains",
-    "TwoLoopConfig",
+    "TwoLoop",
     "TwoLoopController",
     "TwoLoopState",
     "available_controllers",
+    "control_step",
     "make_controller",
     "plugin_factory",
     "two_loop_step",

@@ -1,12 +1,14 @@
 """The step loop, written once: events, read, sense, reference, kinematic and torque loops,
 motors, record, check, then actuate, disturb and step the physics.
 
-:func:`run_steps` is the loop of every run, on both plants and with every controller. It is
-compiled by numba for the built-in controllers (:mod:`wmr_mujoco.sim.kernel`) and runs as
-Python for a Python plugin controller; the code is the same. Its one call into the
-controller is :func:`control_step`: from Python it asks any
-:class:`~wmr_mujoco.control.Controller` object, compiled it is
-:func:`~wmr_mujoco.control.two_loop.two_loop_step` of the built-in two-loop controllers.
+:func:`run_steps` is the loop of every run, on both plants and with every controller, and
+:func:`run_chunk` runs a chunk of it for one member of a population. They are compiled by
+numba for every controller that is a configuration and a step function
+(:func:`~wmr_mujoco.control.protocol.control_step`; :mod:`wmr_mujoco.sim.kernel`), and run as
+Python for a Python plugin controller; the code is the same. Every seam the loop calls
+(the plant's :func:`~wmr_mujoco.plant.drive.read` and the rest, the sensor's encoders, the
+motors, the controller) dispatches on the type of its first argument, so the compiled loop is
+specialised for the plant, sensor, motors and controller it drives.
 :func:`control_period` is the first half of a period, which MuJoCo's control callback
 (:mod:`wmr_mujoco.sim.callback`) reuses.
 
@@ -14,8 +16,8 @@ Like dm_control's ``Environment.step``: before the physics (the scenario's event
 a payload's release, read, sense, control, motors, record), ``substeps`` physics steps
 with the wheel torques held and ``tau_d`` refreshed every step, after (a MuJoCo warning
 stops the run). A divergence stops the run with a :class:`Stop` code instead of raising.
-The motors (:mod:`wmr_mujoco.plant.motor`) turn the controller's torque command into the
-torque the wheels receive; without them it is the command itself.
+What a period leaves for the next (the heading, the encoders' counts, the motor currents,
+the controller's adaptive state) is the :class:`LoopState` the loop carries.
 """
 
 from __future__ import annotations
@@ -23,18 +25,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from enum import IntEnum
+from functools import singledispatch
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from wmr_mujoco.control.protocol import ControlOutput
-from wmr_mujoco.plant.arrays import PlantArrays, Reading
+from wmr_mujoco.control.protocol import ControlOutput, control_step
+from wmr_mujoco.disturbances import Table, table_block
+from wmr_mujoco.interrupts import noted
+from wmr_mujoco.plant.arrays import PlantMemory, Reading
 from wmr_mujoco.plant.drive import actuate, advance, events, problem, read
-from wmr_mujoco.plant.motor import Actuation, Motor, motor_step
-from wmr_mujoco.reference import ReferenceSample
+from wmr_mujoco.plant.motor import Actuation, Currents, motor_step
+from wmr_mujoco.reference import ReferenceTable, reference_block
 from wmr_mujoco.signals import write_row
-from wmr_mujoco.sim.sensor import Sensor, encoders, sense
+from wmr_mujoco.sim.metrics import MetricSums, accumulate
+from wmr_mujoco.sim.sensor import EncoderMemory, Sensor, encoders, sense
 
 Array = NDArray[np.float64]
 Pair = tuple[float, float]
@@ -54,6 +60,8 @@ class Stop(IntEnum):
     """A torque exceeded ``sim.max_torque``."""
     WARNING = 4
     """MuJoCo raised a warning (an unstable simulation)."""
+    INTERRUPTED = 5
+    """Ctrl-C (or SIGTERM, SIGHUP) was noted: the run stops here, every row run kept."""
 
 
 class Limits(NamedTuple):
@@ -77,26 +85,29 @@ def divergence(reading: Reading, tau: Pair, ref: Array, limits: Limits) -> Stop:
     return Stop.OK
 
 
-def control_step(
-    controller: Any, state: Any, dt: float, t: float, pose: Triple, v: Pair, ref: Array
-) -> tuple[ControlOutput, Any]:
-    """The loop's one call into the controller: ``(ControlOutput, next state)``.
+class LoopState(NamedTuple):
+    """What one control period leaves for the next.
 
-    From Python, ``controller`` is any :class:`~wmr_mujoco.control.Controller` object (it
-    keeps its own state; ``state`` passes through). Compiled, ``controller`` is a
-    :class:`~wmr_mujoco.control.two_loop.TwoLoopConfig` and ``state`` its
-    :class:`~wmr_mujoco.control.two_loop.TwoLoopState` (:mod:`wmr_mujoco.sim.kernel`).
+    Attributes:
+        plant: the plant's memory (heading, payload attached).
+        encoders: the encoders' last counts.
+        currents: the motor currents (A).
+        controller: the controller's state (``None`` for a Python controller, which keeps
+            its own).
     """
-    sample = ReferenceSample(np.array(ref[0:3]), np.array(ref[3:5]), np.array(ref[5:7]))
-    return controller.compute(t, pose, v, sample), state
+
+    plant: PlantMemory
+    encoders: EncoderMemory
+    currents: Currents
+    controller: Any
 
 
 def control_period(
-    plant: PlantArrays,
+    plant: Any,
     sensor: Sensor,
-    motor: Motor,
+    motor: Any,
     controller: Any,
-    state: Any,
+    state: LoopState,
     k: int,
     t: float,
     dt: float,
@@ -105,15 +116,16 @@ def control_period(
     tau_d_r: float,
     tau_d_l: float,
     row: Array,
-) -> tuple[Reading, ControlOutput, Actuation, Any]:
+) -> tuple[Reading, ControlOutput, Actuation, LoopState]:
     """Before the physics of control step ``k`` at time ``t``: the plant's events, read it,
     sense (encoders too), run the controller for a period of ``dt`` (s), drive the motors,
     write the step's row. Returns the reading, the controller's output, the wheel torques
-    to hold and the controller's next state."""
-    events(plant, t)
-    reading = read(plant)
-    enc = encoders(
-        sensor,
+    to hold and the state for the next period."""
+    memory = events(plant, state.plant, t)
+    reading, memory = read(plant, memory)
+    enc, counts = encoders(
+        sensor.encoders,
+        state.encoders,
         reading.wheel_angle_r,
         reading.wheel_angle_l,
         reading.wheel_speed_r,
@@ -121,9 +133,10 @@ def control_period(
         dt,
     )
     pose, v = sense(sensor, k, reading.x, reading.y, reading.phi, reading.u, reading.w, enc, noise)
-    out, state = control_step(controller, state, dt, t, pose, v, ref)
-    act = motor_step(
+    out, adaptive = control_step(controller, state.controller, dt, t, pose, v, ref)
+    act, currents = motor_step(
         motor,
+        state.currents,
         out.tau[0],
         out.tau[1],
         enc.omega_r,
@@ -133,16 +146,16 @@ def control_period(
         dt,
     )
     write_row(row, t, reading, pose, v, ref, out, tau_d_r, tau_d_l, act, enc)
-    return reading, out, act, state
+    return reading, out, act, LoopState(memory, counts, currents, adaptive)
 
 
 def run_steps(
     mj_step: Callable[[int, int], None],
-    plant: PlantArrays,
+    plant: Any,
     sensor: Sensor,
-    motor: Motor,
+    motor: Any,
     controller: Any,
-    state: Any,
+    state: LoopState,
     k0: int,
     substeps: int,
     control_dt: float,
@@ -152,13 +165,14 @@ def run_steps(
     noise: Array,
     limits: Limits,
     out: Array,
-) -> tuple[int, Stop, Any]:
+) -> tuple[int, Stop, LoopState]:
     """Run control steps ``k0, k0 + 1, ...`` until ``out`` is full or the run must stop.
 
     Args:
         mj_step: MuJoCo's ``mj_step(model, data)`` (C function or Python callable).
-        plant: the plant's arrays; ``sensor``: the sensor's memory; ``motor``: the motors.
-        controller, state: what :func:`control_step` takes.
+        plant: the plant's arrays; ``sensor``: the sensor; ``motor``: the motors.
+        controller: what :func:`~wmr_mujoco.control.protocol.control_step` takes.
+        state: the loop's state after control step ``k0 - 1``.
         k0: index of the first control step; ``substeps``: physics steps per control step.
         control_dt, dt: control period and physics step (s).
         ref: ``(n, 7)`` reference samples ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')``.
@@ -168,13 +182,16 @@ def run_steps(
         out: ``(n, WIDTH)`` rows to write (:mod:`wmr_mujoco.signals`).
 
     Returns:
-        ``(steps done, why it stopped, the controller's next state)``; the rows of the
-        steps done are written, including that of a step that diverged.
+        ``(steps done, why it stopped, the loop's state)``; the rows of the steps done are
+        written, including that of a step that diverged.
     """
     n = out.shape[0]
     code = Stop.OK
     k = 0
     while k < n:
+        if noted():  # a slow Python controller's chunk stops at once (compiled: never true)
+            code = Stop.INTERRUPTED
+            break
         j = k * substeps
         t = (k0 + k) * control_dt
         reading, cmd, act, state = control_period(
@@ -187,8 +204,102 @@ def run_steps(
             break
         for i in range(substeps):
             actuate(plant, act.tau_r, act.tau_l, tau_d[j + i, 0], tau_d[j + i, 1])
-            advance(mj_step, plant, dt)
+            advance(plant, mj_step, state.plant, dt)
         if problem(plant):
             code = Stop.WARNING
             break
+    return k, code, state
+
+
+def borrowed(value: Any) -> Any:
+    """``value`` itself. Compiled (:mod:`wmr_mujoco.sim.kernel`), the same value with its
+    arrays not reference-counted: the caller holds the value for as long as it is used, so
+    the arrays' owners need not be counted on every call of every step."""
+    return value
+
+
+class Sampled(NamedTuple):
+    """A chunk's reference or ``tau_d`` that Python samples before the chunk (a Python
+    plugin's path, band-limited noise): :func:`run_chunk` leaves it as it is."""
+
+
+@singledispatch
+def sample_reference(source: Any, k0: int, dt: float, out: Array) -> None:
+    """The reference samples of the chunk from control step ``k0`` into ``out`` ``(n, 7)``:
+    a built-in path's :class:`~wmr_mujoco.reference.ReferenceTable`, or :class:`Sampled`."""
+    raise TypeError(f"not a reference source: {type(source).__name__}")
+
+
+@sample_reference.register
+def _(source: ReferenceTable, k0: int, dt: float, out: Array) -> None:
+    reference_block(source, k0, dt, out)
+
+
+@sample_reference.register
+def _(source: Sampled, k0: int, dt: float, out: Array) -> None:
+    return None
+
+
+@singledispatch
+def sample_disturbance(
+    source: Any, k0: int, control_dt: float, dt: float, substeps: int, out: Array
+) -> None:
+    """``tau_d`` at every physics step of the chunk from control step ``k0`` into ``out``
+    ``(n substeps, 2)``: a closed-form :class:`~wmr_mujoco.disturbances.Table`, or
+    :class:`Sampled`."""
+    raise TypeError(f"not a disturbance source: {type(source).__name__}")
+
+
+@sample_disturbance.register
+def _(source: Table, k0: int, control_dt: float, dt: float, substeps: int, out: Array) -> None:
+    table_block(source, k0, control_dt, dt, substeps, out)
+
+
+@sample_disturbance.register
+def _(source: Sampled, k0: int, control_dt: float, dt: float, substeps: int, out: Array) -> None:
+    return None
+
+
+class Setup(NamedTuple):
+    """What a member of a population runs with: its plant's arrays, sensor, motors,
+    controller and divergence bounds (:func:`run_steps`'s arguments of those names), its
+    reference and disturbance sources, and its metrics' running sums."""
+
+    plant: Any
+    sensor: Sensor
+    motor: Any
+    controller: Any
+    limits: Limits
+    reference: Any
+    disturbance: Any
+    metrics: MetricSums
+
+
+def run_chunk(
+    mj_step: Callable[[int, int], None],
+    setup: Setup,
+    state: LoopState,
+    k0: int,
+    substeps: int,
+    control_dt: float,
+    dt: float,
+    ref: Array,
+    tau_d: Array,
+    noise: Array,
+    out: Array,
+) -> tuple[int, Stop, LoopState]:
+    """A chunk of one member of a population (a single run is a population of one), from
+    control step ``k0`` after ``state``: its reference and ``tau_d`` (into ``ref``
+    ``(n, 7)`` and ``tau_d`` ``(n substeps, 2)``, where its sources are compiled),
+    :func:`run_steps` with its ``setup``, ``noise`` and rows ``out`` ``(n, WIDTH)``, then
+    its metrics. Returns what :func:`run_steps` returns."""
+    s = borrowed(setup)  # the caller holds the arguments while the chunk runs
+    ref, tau_d, noise, out = borrowed(ref), borrowed(tau_d), borrowed(noise), borrowed(out)
+    sample_reference(s.reference, k0, control_dt, ref)
+    sample_disturbance(s.disturbance, k0, control_dt, dt, substeps, tau_d)
+    k, code, state = run_steps(
+        mj_step, s.plant, s.sensor, s.motor, s.controller, state, k0, substeps, control_dt,
+        dt, ref, tau_d, noise, s.limits, out,
+    )  # fmt: skip
+    accumulate(s.metrics, out[:k])
     return k, code, state

@@ -10,6 +10,7 @@ the same folder is refused naming the holder. :func:`write_json` never leaves ha
 
 from __future__ import annotations
 
+import codecs
 import contextlib
 import errno
 import fcntl
@@ -136,6 +137,22 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n")
 
 
+def _bytes_shown(exc: UnicodeError) -> tuple[str, int]:
+    """The error handler ``wmr-bytes``: a byte of a file name that is not UTF-8 (Python's
+    ``surrogateescape``) written as ``\\xNN``, any other unencodable character escaped."""
+    if not isinstance(exc, UnicodeEncodeError):
+        raise exc
+    bad = exc.object[exc.start : exc.end]
+    shown = "".join(
+        f"\\x{ord(c) - 0xDC00:02x}" if "\udc80" <= c <= "\udcff" else f"\\u{ord(c):04x}"
+        for c in bad
+    )
+    return shown, exc.end
+
+
+codecs.register_error("wmr-bytes", _bytes_shown)
+
+
 @contextlib.contextmanager
 def text_file(path: Path, *, newline: str | None = None) -> Iterator[Any]:
     """A UTF-8 text file to write ``path`` with, made under a dot-name and renamed into
@@ -148,7 +165,7 @@ def text_file(path: Path, *, newline: str | None = None) -> Iterator[Any]:
     """
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with tmp.open("w", encoding="utf-8", errors="backslashreplace", newline=newline) as f:
+        with tmp.open("w", encoding="utf-8", errors="wmr-bytes", newline=newline) as f:
             yield f
         tmp.replace(path)
     except OSError as exc:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 from hostile_helpers import WMR, rewrite_log, set_metadata, zip_bomb_log
+from mcap.reader import make_reader
 
 from wmr_mujoco.cli import main
 
@@ -223,7 +224,9 @@ def test_an_interrupted_recover_leaves_no_half_file_and_the_retry_works(
         assert list(tmp_path.iterdir()) == []  # its dot-name removed too
     retry = wmr("recover", str(long_log), "-o", str(fixed))
     assert retry.returncode == 0, retry.stderr
-    assert "63300 messages recovered" in retry.stdout
+    with long_log.open("rb") as f:
+        stats = make_reader(f).get_summary().statistics  # type: ignore[union-attr]
+    assert f" {stats.message_count} messages recovered" in retry.stdout  # every one
 
 
 def test_model_and_layout_outputs_are_written_whole(tmp_path: Path):

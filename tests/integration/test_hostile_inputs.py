@@ -148,7 +148,8 @@ def test_stress_names_the_scenarios_own_effect_that_it_replaces(tmp_path: Path):
     assert note.startswith(
         "wmr stress: note: friction: the effect replaces the scenario's own ground.regions = "
     ), note
-    assert '"friction": 0.15' in note  # the scenario's ice patch
+    patch = config.load("ice-patch").table["ground"]["regions"][0]["friction"]
+    assert f'"friction": {patch!r}' in note  # the scenario's own ice patch
     assert "Note: friction: the effect replaces" in (out / "STRESS.md").read_text()
     report = json.loads((out / "stress.json").read_text())
     assert report["effects"]["friction"]["replaces"].startswith("friction: the effect replaces")

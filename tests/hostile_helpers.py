@@ -142,8 +142,35 @@ def install_hostile_plugin(src: Path, target: Path) -> Path:
     return target
 
 
+def assert_one_line(proc: subprocess.CompletedProcess[str], code: int, *needles: str) -> str:
+    """Exit ``code``, exactly one line on stderr holding every needle, no traceback."""
+    assert proc.returncode == code, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr[-3000:]
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
 # --------------------------------------------------------------------------- crafted logs
 Change = Callable[[str, dict[str, str]], dict[str, str] | None]
+
+
+def metadata_changes(changes: list[tuple[str, str, str | None]]) -> Change:
+    """A :func:`rewrite_log` change: each ``(record, key, value)`` sets ``record``'s ``key``
+    to ``value`` (``None``: removes it)."""
+
+    def change(name: str, record: dict[str, str]) -> dict[str, str]:
+        for rec, key, value in changes:
+            if rec == name:
+                if value is None:
+                    record.pop(key, None)
+                else:
+                    record[key] = value
+        return record
+
+    return change
 
 
 def rewrite_log(
@@ -188,16 +215,7 @@ def rewrite_log(
 
 def set_metadata(name: str, key: str, value: str | None) -> Change:
     """A :func:`rewrite_log` change: ``name``'s ``key`` set to ``value`` (``None``: removed)."""
-
-    def change(record_name: str, record: dict[str, str]) -> dict[str, str]:
-        if record_name == name:
-            if value is None:
-                record.pop(key, None)
-            else:
-                record[key] = value
-        return record
-
-    return change
+    return metadata_changes([(name, key, value)])
 
 
 def zip_bomb_log(

@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hostile_helpers import assert_one_line
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -39,17 +40,6 @@ def wmr(
     return subprocess.run(
         [*WMR, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, check=False
     )
-
-
-def assert_one_line(proc: subprocess.CompletedProcess[str], code: int, *needles: str) -> str:
-    """Exit ``code``, exactly one line on stderr holding every needle, no traceback."""
-    assert proc.returncode == code, proc.stderr[-3000:]
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr[-3000:]
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def messages(path: Path, topic: str = "/wmr/step") -> int:

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hostile_helpers import WMR, rewrite_log, set_metadata, zip_bomb_log
+from hostile_helpers import WMR, assert_one_line, rewrite_log, set_metadata, zip_bomb_log
 from mcap.reader import make_reader
 
 from wmr_mujoco.cli import main
@@ -29,23 +29,18 @@ def wmr(*args: str, cwd: Path | None = None, **kw: object) -> subprocess.Complet
     )
 
 
-def one_line(proc: subprocess.CompletedProcess[str], code: int, *needles: str) -> str:
-    assert proc.returncode == code, proc.stderr[-3000:]
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr[-3000:]
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
+def made_log(tmp_path_factory: pytest.TempPathFactory, seconds: float) -> Path:
+    """The log of a real ``wmr run`` of ``paper-disturbance`` for ``seconds``."""
+    out = tmp_path_factory.mktemp("log") / "run"
+    proc = wmr("run", "paper-disturbance", "--set", f"sim.duration={seconds}", "--no-plots",
+               "--out", str(out))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return out / "run.mcap"
 
 
 @pytest.fixture(scope="module")
 def good_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("good") / "run"
-    proc = wmr("run", "paper-disturbance", "--set", "sim.duration=2", "--no-plots",
-               "--out", str(out))  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    return out / "run.mcap"
+    return made_log(tmp_path_factory, 2)
 
 
 # ------------------------------------------------------------------ log metadata
@@ -123,10 +118,10 @@ def test_a_chunk_that_would_decompress_to_gigabytes_is_refused_in_bounded_memory
     for args in (["plot", str(bomb), "--out", str(tmp_path / "p")],
                  ["compare", str(bomb), "--out", str(tmp_path / "c")]):  # fmt: skip
         proc = wmr(*args, preexec_fn=_under_1_gib)
-        one_line(proc, 2, f"wmr {args[0]}: error: {bomb}: the chunk at byte ", needle)
+        assert_one_line(proc, 2, f"wmr {args[0]}: error: {bomb}: the chunk at byte ", needle)
     # recover stops at the chunk it refuses: nothing before it, so nothing is written
     proc = wmr("recover", str(bomb), "-o", str(tmp_path / "fixed.mcap"), preexec_fn=_under_1_gib)
-    one_line(proc, 2, "no message could be recovered; nothing written")
+    assert_one_line(proc, 2, "no message could be recovered; nothing written")
     assert not (tmp_path / "fixed.mcap").exists()
 
 
@@ -152,7 +147,7 @@ def test_fifos_and_devices_are_refused_not_opened(args: list[str], needle: str, 
     (tmp_path / "link").symlink_to(tmp_path / "fifo")
     # The timeout is the test's: a FIFO opened for writing blocks until a reader comes.
     proc = wmr(*args, cwd=tmp_path)
-    one_line(proc, 2, needle)
+    assert_one_line(proc, 2, needle)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo", "link"]
 
 
@@ -197,11 +192,7 @@ def test_a_full_disk_mid_command_is_one_line_exit_2(
 # ------------------------------------------------------------------ nothing half-written
 @pytest.fixture(scope="module")
 def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("long") / "run"
-    proc = wmr("run", "paper-disturbance", "--set", "sim.duration=60", "--no-plots",
-               "--out", str(out))  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    return out / "run.mcap"
+    return made_log(tmp_path_factory, 60)
 
 
 @pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGKILL], ids=["ctrl-c", "kill"])

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hostile_helpers import rewrite_log
+from hostile_helpers import metadata_changes, rewrite_log
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from tune_helpers import SMALL
@@ -72,24 +72,11 @@ changes = st.lists(
 )  # fmt: skip
 
 
-def _apply(changes: list[tuple[str, str, str | None]]) -> Any:
-    def change(name: str, record: dict[str, str]) -> dict[str, str]:
-        for rec, key, value in changes:
-            if rec == name:
-                if value is None:
-                    record.pop(key, None)
-                else:
-                    record[key] = value
-        return record
-
-    return change
-
-
 @FUZZ
 @given(changes=changes)
 def test_crafted_metadata_is_read_or_refused_naming_the_log(small_log: Path, changes: Any):
     with tempfile.TemporaryDirectory() as tmp:
-        bad = rewrite_log(small_log, Path(tmp) / "bad.mcap", metadata=_apply(changes))
+        bad = rewrite_log(small_log, Path(tmp) / "bad.mcap", metadata=metadata_changes(changes))
         for read in (load, logged_run, lambda p: readable_log(str(p))):
             try:
                 read(bad)

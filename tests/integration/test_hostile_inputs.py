@@ -55,8 +55,8 @@ def refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
          "1 / (2 sim.dt) = 500 Hz of the physics step that applies tau_d"),
         (["batch", "paper-nominal", "--vary", "controller.torque.K=0.1,0.2", "--vary",
           "controller.torque.K.0=0.1,0.3"],
-         "wmr batch: error: --vary controller.torque.K.0=0.1,0.3: controller.torque.K.0 lies "
-         "in or holds controller.torque.K, also varied"),
+         "wmr batch: error: --vary controller.torque.K=0.1,0.2: controller.torque.K lies in "
+         "or holds controller.torque.K.0, also varied"),
     ],
 )  # fmt: skip
 def test_values_that_clash_or_cannot_act_are_refused(
@@ -136,13 +136,15 @@ def test_stress_refuses_before_it_runs_naming_what_was_typed(
     assert not (tmp_path / "o").exists()
 
 
+def stress(*args: str) -> subprocess.CompletedProcess[str]:
+    """A real ``wmr stress`` of one controller on one worker."""
+    return subprocess.run([*WMR, "stress", *args, "--controllers", "asmc", "--workers", "1"],
+                          capture_output=True, text=True, timeout=600, check=False)  # fmt: skip
+
+
 def test_stress_names_the_scenarios_own_effect_that_it_replaces(tmp_path: Path):
     out = tmp_path / "s"
-    proc = subprocess.run(
-        [*WMR, "stress", "ice-patch", "--effects", "friction", "--controllers", "asmc",
-         "--duration", "2", "--workers", "1", "--out", str(out)],
-        capture_output=True, text=True, timeout=600, check=False,
-    )  # fmt: skip
+    proc = stress("ice-patch", "--effects", "friction", "--duration", "2", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     note = next(line for line in proc.stderr.splitlines() if "note:" in line)
     assert note.startswith(
@@ -157,11 +159,7 @@ def test_stress_names_the_scenarios_own_effect_that_it_replaces(tmp_path: Path):
 
 def test_the_payload_effect_starts_from_no_payload_and_releases_within_the_run(tmp_path: Path):
     out = tmp_path / "s"
-    proc = subprocess.run(
-        [*WMR, "stress", "--effects", "payload", "--controllers", "asmc", "--duration", "6",
-         "--workers", "1", "--out", str(out)],
-        capture_output=True, text=True, timeout=600, check=False,
-    )  # fmt: skip
+    proc = stress("--effects", "payload", "--duration", "6", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     with sqlite3.connect(out / "payload" / "results.sqlite") as db:
         tables = [json.loads(r[0]) for r in db.execute("SELECT payload FROM runs ORDER BY idx")]

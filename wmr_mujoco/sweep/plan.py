@@ -332,8 +332,8 @@ def overlapping(a: str, b: str) -> bool:
 def _check_specs(specs: Sequence[VarySpec], samples: int | None, seed: int) -> None:
     if not specs:
         raise ScenarioError("wmr batch needs at least one --vary KEY=SPEC")
-    for i, s in enumerate(specs):
-        for t in specs[:i]:
+    for i, s in enumerate(specs):  # the first spec of a clash is named
+        for t in (*specs[:i], *specs[i + 1 :]):
             if overlapping(s.key, t.key):
                 also = f"lies in or holds {t.key}, also varied"
                 raise _bad(s.text, f"{s.key} {'is varied twice' if s.key == t.key else also}")

@@ -167,27 +167,34 @@ class StoreError(ScenarioError):
 _EXPECTED = "expected the results.sqlite of a wmr batch"
 
 
-def inspect_store(path: Path) -> dict[str, Any]:
-    """Read ``path`` without writing a byte (not even SQLite's ``-shm``/``-wal`` files)
-    and return its ``batch`` table (key -> decoded value); :class:`StoreError` unless it is
-    a store of :data:`STORE_FORMAT` with a batch definition."""
+def read_only(path: Path, expected: str) -> sqlite3.Connection:
+    """A connection that reads the SQLite database ``path`` without writing a byte (not
+    even SQLite's ``-shm``/``-wal`` files), or :class:`StoreError` naming the file and
+    ``expected`` (what it should have been) when it is empty or not SQLite."""
     try:
         with path.open("rb") as f:
             head = f.read(100)
     except OSError as exc:
-        raise StoreError(f"{path}: cannot read: {exc.strerror}; {_EXPECTED}") from None
+        raise StoreError(f"{path}: cannot read: {exc.strerror}; {expected}") from None
     if not head:
-        raise StoreError(f"{path}: empty file; {_EXPECTED}")
+        raise StoreError(f"{path}: empty file; {expected}")
     if not head.startswith(_SQLITE_MAGIC):
-        raise StoreError(f"{path}: not an SQLite database; {_EXPECTED}")
+        raise StoreError(f"{path}: not an SQLite database; {expected}")
     # Without a write-ahead log beside it the file is the whole database: read it as
     # immutable, so that SQLite creates no -shm file next to another program's database.
     wal = path.with_name(path.name + "-wal").exists()
     uri = f"{path.resolve().as_uri()}?mode=ro{'' if wal else '&immutable=1'}"
     try:
-        conn = sqlite3.connect(uri, uri=True)
+        return sqlite3.connect(uri, uri=True)
     except sqlite3.Error as exc:
-        raise StoreError(f"{path}: cannot open: {exc}; {_EXPECTED}") from None
+        raise StoreError(f"{path}: cannot open: {exc}; {expected}") from None
+
+
+def inspect_store(path: Path) -> dict[str, Any]:
+    """Read ``path`` without writing a byte (:func:`read_only`) and return its ``batch``
+    table (key -> decoded value); :class:`StoreError` unless it is a store of
+    :data:`STORE_FORMAT` with a batch definition."""
+    conn = read_only(path, _EXPECTED)
     try:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if not {"batch", "runs"} <= tables:

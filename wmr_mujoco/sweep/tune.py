@@ -48,7 +48,7 @@ from wmr_mujoco.sweep.executors import (
     execute,
 )
 from wmr_mujoco.sweep.plan import RunPlan, canonical_json
-from wmr_mujoco.sweep.store import ResultStore, RunResult, StoreError, inspect_store
+from wmr_mujoco.sweep.store import ResultStore, RunResult, StoreError, inspect_store, read_only
 from wmr_mujoco.sweep.study import (
     DEFAULT_STUDY,
     TUNE_JOB,
@@ -255,21 +255,7 @@ def inspect_study(
     import json
     import sqlite3
 
-    try:
-        with path.open("rb") as f:
-            head = f.read(16)
-    except OSError as exc:
-        raise StoreError(f"{path}: cannot read: {exc.strerror}; {_EXPECTED}") from None
-    if not head:
-        raise StoreError(f"{path}: empty file; {_EXPECTED}")
-    if head != b"SQLite format 3\x00":
-        raise StoreError(f"{path}: not an SQLite database; {_EXPECTED}")
-    wal = path.with_name(path.name + "-wal").exists()
-    uri = f"{path.resolve().as_uri()}?mode=ro{'' if wal else '&immutable=1'}"
-    try:
-        conn = sqlite3.connect(uri, uri=True)
-    except sqlite3.Error as exc:
-        raise StoreError(f"{path}: cannot open: {exc}; {_EXPECTED}") from None
+    conn = read_only(path, _EXPECTED)
     try:
         found = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if not {"studies", "trials"} <= found:

@@ -16,8 +16,9 @@ Third-party controllers register a factory under the entry-point group
 :class:`ControllerSpec` and must return an object satisfying
 :class:`~wmr_mujoco.control.protocol.Controller`. A plugin is untrusted input: one that
 cannot be loaded or built is a :class:`~wmr_mujoco.control.guard.PluginError` naming it,
-and the controller it builds runs behind a
-:class:`~wmr_mujoco.control.guard.GuardedController`.
+and a Python controller it builds runs behind a
+:class:`~wmr_mujoco.control.guard.GuardedController` (a compiled one,
+:class:`~wmr_mujoco.control.protocol.StepController`, is typed by numba instead).
 """
 
 from __future__ import annotations

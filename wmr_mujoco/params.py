@@ -6,13 +6,13 @@ centre of mass of the chassis, a distance ``d`` ahead of ``P0`` along the headin
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
+from wmr_mujoco.keys import NON_NEGATIVE, POSITIVE, Interval, checks_of, param
 from wmr_mujoco.laws.dynamics import (
     Coefficients,
     physical_coefficients,
@@ -22,47 +22,31 @@ from wmr_mujoco.laws.dynamics import (
 )
 from wmr_mujoco.names import DYNAMIC_MODELS, DynamicModel
 
-# Fields that may be zero: d = 0 puts the centre of mass on the axle (a valid robot).
-_NON_NEGATIVE = frozenset({"d"})
-
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Robot parameters in SI units; defaults are the paper's values.
+    """Robot parameters in SI units; defaults are the paper's values. Each field is declared
+    once (:func:`~wmr_mujoco.keys.param`: default, check, meaning, unit) and checked on
+    construction by its declared check (``ValueError`` naming the field)."""
 
-    Attributes:
-        b: half the distance between the driven wheels (m).
-        r: wheel radius (m).
-        d: distance from the axle midpoint P0 forward to the centre of mass Pc (m).
-        m_c: chassis mass (kg).
-        m_w: mass of one driven wheel (kg).
-        I_c: chassis yaw inertia about the vertical axis through Pc (kg m^2).
-        I_w: wheel spin inertia about its axle (kg m^2).
-        I_m: wheel inertia about a diameter (kg m^2).
-    """
-
-    b: float = 0.75
-    r: float = 0.15
-    d: float = 0.3
-    m_c: float = 30.0
-    m_w: float = 1.0
-    I_c: float = 15.625
-    I_w: float = 0.005
-    I_m: float = 0.0025
+    b: float = param(0.75, POSITIVE, "half the distance between the driven wheels", "m")
+    r: float = param(0.15, POSITIVE, "wheel radius", "m")
+    d: float = param(
+        0.3,
+        NON_NEGATIVE,
+        "distance from the axle midpoint P0 forward to the centre of mass Pc",
+        "m",
+    )
+    m_c: float = param(30.0, POSITIVE, "chassis mass", "kg")
+    m_w: float = param(1.0, POSITIVE, "mass of one driven wheel", "kg")
+    I_c: float = param(15.625, POSITIVE, "chassis yaw inertia about Pc", "kg m^2")
+    I_w: float = param(0.005, POSITIVE, "wheel spin inertia", "kg m^2")
+    I_m: float = param(0.0025, POSITIVE, "wheel inertia about a diameter", "kg m^2")
 
     def __post_init__(self) -> None:
-        for name in FIELDS:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"RobotParams.{name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"RobotParams.{name} must be finite, got {value!r}")
-            if name in _NON_NEGATIVE:
-                if value < 0:
-                    raise ValueError(f"RobotParams.{name} must be >= 0, got {value!r}")
-            elif value <= 0:
-                raise ValueError(f"RobotParams.{name} must be > 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
+        for name, check in _CHECKS.items():
+            value = check.require(f"RobotParams.{name}", getattr(self, name))
+            object.__setattr__(self, name, value)
 
     @property
     def m(self) -> float:
@@ -116,6 +100,8 @@ class RobotParams:
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in fields(RobotParams))
 """The names of :class:`RobotParams`'s fields, in order."""
+
+_CHECKS: dict[str, Interval] = checks_of(RobotParams)
 
 
 def check_model(model: str) -> None:

@@ -45,6 +45,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wmr_mujoco.keys import FINITE, NON_NEGATIVE, POSITIVE
 from wmr_mujoco.laws.kinematics import heading_rate, reference_velocity, tangent
 
 Array = NDArray[np.float64]
@@ -62,28 +63,12 @@ cos, floor, sin = math.cos, math.floor, math.sin
 
 
 # -- validation helpers ------------------------------------------------------------------
-def _number(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def _positive(name: str, value: object) -> float:
-    value = _number(name, value)
-    if value <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return value
-
-
 def _point(name: str, value: object) -> tuple[float, float]:
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
         raise ValueError(f"{name} must be a pair (x, y) of numbers, got {value!r}")
     if len(value) != 2:
         raise ValueError(f"{name} must be a pair (x, y) of numbers, got {value!r}")
-    return _number(f"{name}[0]", value[0]), _number(f"{name}[1]", value[1])
+    return FINITE.require(f"{name}[0]", value[0]), FINITE.require(f"{name}[1]", value[1])
 
 
 # -- paths -------------------------------------------------------------------------------
@@ -369,11 +354,11 @@ def sinusoid(
         omega: angular frequency (rad/s), > 0; ``p'`` has period ``2 pi / omega`` (10 s).
     """
     return _Sinusoid(
-        _number("x0", x0),
-        _positive("vx", vx),
-        _number("y0", y0),
-        _number("amplitude", amplitude),
-        _positive("omega", omega),
+        FINITE.require("x0", x0),
+        POSITIVE.require("vx", vx),
+        FINITE.require("y0", y0),
+        FINITE.require("amplitude", amplitude),
+        POSITIVE.require("omega", omega),
     )
 
 
@@ -399,9 +384,9 @@ def circle(
     """
     return _Circle(
         _point("center", center),
-        _positive("radius", radius),
-        _positive("speed", speed),
-        _number("phase", phase),
+        POSITIVE.require("radius", radius),
+        POSITIVE.require("speed", speed),
+        FINITE.require("phase", phase),
     )
 
 
@@ -425,7 +410,9 @@ def figure_eight(
         period: time of one full figure (s), > 0.
     """
     return _FigureEight(
-        _point("center", center), _positive("amplitude", amplitude), _positive("period", period)
+        _point("center", center),
+        POSITIVE.require("amplitude", amplitude),
+        POSITIVE.require("period", period),
     )
 
 
@@ -437,7 +424,9 @@ def line(*, start: Sequence[float] = (0.3, 0.5), heading: float = 0.0, speed: fl
         heading: direction of travel (rad).
         speed: m/s, > 0.
     """
-    return _Line(_point("start", start), _number("heading", heading), _positive("speed", speed))
+    return _Line(
+        _point("start", start), FINITE.require("heading", heading), POSITIVE.require("speed", speed)
+    )
 
 
 def waypoints(*, points: ArrayLike, speed: float = 0.2) -> Path:
@@ -465,7 +454,7 @@ def waypoints(*, points: ArrayLike, speed: float = 0.2) -> Path:
         raise ValueError("points must be finite")
     if np.any(np.hypot(*np.diff(pts, axis=0).T) == 0.0):
         raise ValueError("points: consecutive waypoints must differ")
-    return _Spline(pts, _positive("speed", speed))
+    return _Spline(pts, POSITIVE.require("speed", speed))
 
 
 # -- reference robots --------------------------------------------------------------------
@@ -638,14 +627,10 @@ class PathReference:
             raise ValueError(f"path must be a Path, got {path!r}")
         self.curve = path
         self.name = path.name
-        self.d = _number("d", d)
-        if self.d < 0.0:
-            raise ValueError(f"d must be >= 0, got {d!r}")
-        step = _positive("step_s", step_s)
+        self.d = NON_NEGATIVE.require("d", d)
+        step = POSITIVE.require("step_s", step_s)
         if horizon_s is not None:
-            horizon_s = _number("horizon_s", horizon_s)
-            if horizon_s < 0.0:
-                raise ValueError(f"horizon_s must be >= 0, got {horizon_s!r}")
+            horizon_s = NON_NEGATIVE.require("horizon_s", horizon_s)
         if isinstance(phi0, str):
             if phi0 not in ("auto", "periodic", "tangent"):
                 raise ValueError(
@@ -654,7 +639,7 @@ class PathReference:
             if phi0 == "periodic" and path.period is None:
                 raise ValueError(f"phi0='periodic' needs a periodic path; {path.name} is not")
         else:
-            phi0 = _number("phi0", phi0)
+            phi0 = FINITE.require("phi0", phi0)
             if self.d == 0.0:
                 raise ValueError("phi0 cannot be chosen when d = 0: the heading is the tangent")
 
@@ -868,9 +853,7 @@ class PathReference:
 
     def path(self, t_end: float, n: int = 500) -> Array:
         """``(n, 2)`` points ``(x_r, y_r)`` (m) at ``linspace(0, t_end, n)``, for plotting."""
-        t_end = _number("t_end", t_end)
-        if t_end < 0.0:
-            raise ValueError(f"t_end must be >= 0, got {t_end!r}")
+        t_end = NON_NEGATIVE.require("t_end", t_end)
         if isinstance(n, bool) or not isinstance(n, int) or n < 2:
             raise ValueError(f"n must be an integer >= 2, got {n!r}")
         return self.curve.evaluate(np.linspace(0.0, t_end, n))[:, 0, :]

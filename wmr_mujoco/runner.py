@@ -180,7 +180,7 @@ def run(
     """
     kind = plant or scn.plant
     out = Path(out_dir) if out_dir is not None else None
-    logging = out is not None and (scn.output["log"] if log is None else log)
+    logging = out is not None and (scn.output.log if log is None else log)
     writer_process = None
     if logging and not live and background_log:
         # The writer's interpreter starts while the model and the reference are built.
@@ -206,16 +206,16 @@ def run(
                 recorders = list(extra_recorders)
                 o = scn.output
                 live_opts = (
-                    LiveOptions(host=o["live_host"], port=o["live_port"], rate_hz=o["live_rate_hz"])
+                    LiveOptions(host=o.live_host, port=o.live_port, rate_hz=o.live_rate_hz)
                     if live
                     else None
                 )
                 video = None
-                if o["video"] and (logging or live):
+                if o.video and (logging or live):
                     mp4 = out / "video.mp4" if logging and out is not None else None
                     video = VideoOptions(
-                        rate_hz=o["video_rate_hz"], width=o["video_width"],
-                        height=o["video_height"], mp4=None if mp4 is None else str(mp4),
+                        rate_hz=o.video_rate_hz, width=o.video_width,
+                        height=o.video_height, mp4=None if mp4 is None else str(mp4),
                     )  # fmt: skip
                     if mp4 is not None:
                         files.append(mp4)
@@ -279,8 +279,8 @@ def _recording_options(
         # The scene's shapes come from the compiled model: the MuJoCo plant's own, or (the
         # analytic plant) the recorder compiles the same MJCF.
         "model": parts.plant.model if isinstance(parts.plant, MujocoPlant) else None,
-        "display_rate_hz": scn.output["display_rate_hz"],
-        "scene_rate_hz": scn.output["scene_rate_hz"],
+        "display_rate_hz": scn.output.display_rate_hz,
+        "scene_rate_hz": scn.output.scene_rate_hz,
         "d": scn.robot.d,
         "reference_path": parts.reference.path(scn.sim.duration),
         "tau_max": scn.controller.torque.tau_max,
@@ -319,7 +319,7 @@ def run_population(
                 files[i] = []
                 if out is not None:
                     out.mkdir(parents=True, exist_ok=True)
-                    if scn.output["log"] if log is None else log:
+                    if scn.output.log if log is None else log:
                         recorders.append(stack.enter_context(_log_recorder(scn, parts, out)))
                         files[i].append(out / "run.mcap")
                 members[i] = Member(parts.plant, parts.controller, parts.reference,

@@ -66,7 +66,7 @@ def test_set_overrides_any_key_with_typed_values():
     assert scn.controller.torque.K == (0.2, 0.3)
     assert scn.controller.torque.lam == (10.0, 10.0)  # a scalar broadcasts to both channels
     assert scn.disturbance_terms[0]["amplitude"] == [5.0, 5.0]
-    assert scn.output["plots"] is False
+    assert scn.output.plots is False
     assert scn.reference.kind == "circle" and scn.reference.options == {"radius": 2.0}
     # Plant and nominal model stay separate keys.
     assert scn.controller.nominal.m_c == 30.0

@@ -101,7 +101,7 @@ def check_camera(scn: Any) -> None:
     from wmr_mujoco.recording import VideoError, VideoOptions, check_video
 
     o = scn.output
-    options = VideoOptions(o["video_rate_hz"], o["video_width"], o["video_height"])
+    options = VideoOptions(o.video_rate_hz, o.video_width, o.video_height)
     try:
         check_video(mujoco.MjModel.from_xml_string(model_mod.to_xml(scn.robot)), options)
     except VideoError as exc:
@@ -151,8 +151,8 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     plant = scn.plant
     _, _, text = config.read_table(args.scenario)
     if args.live:
-        check_live_address(scn.output["live_host"], scn.output["live_port"])
-    if scn.output["video"]:
+        check_live_address(scn.output.live_host, scn.output.live_port)
+    if scn.output.video:
         check_camera(scn)
     created = not args.out or not outputs.exists(args.out)
     if args.out:
@@ -162,7 +162,7 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     out = lock.folder
     with lock, outputs.removed_if_empty(out, created):
         if args.live:
-            host, port = scn.output["live_host"], scn.output["live_port"]
+            host, port = scn.output.live_host, scn.output.live_port
             print(
                 f"live: Foxglove WebSocket server on ws://{host}:{port} at real-time pace "
                 "(Foxglove: Open connection -> Foxglove WebSocket)",
@@ -180,12 +180,7 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
                 writer=writer,
             )
             log = out / "run.mcap"
-            if (
-                scn.output["plots"]
-                and not args.no_plots
-                and log.is_file()
-                and len(outcome.result) > 1
-            ):
+            if scn.output.plots and not args.no_plots and log.is_file() and len(outcome.result) > 1:
                 plot_run(log, out / "plots")
         except Exception:
             # A full disk shows up as whatever failed first (the log writer's pipe, a

@@ -20,18 +20,12 @@ from wmr_mujoco import model as model_mod
 from wmr_mujoco.config.plausibility import SUPPORT_MARGIN, one_robot, violated
 from wmr_mujoco.config.plausibility import _inside_margin as inside_margin
 from wmr_mujoco.config.plausibility import _support_polygon as support_polygon
-from wmr_mujoco.config.schema import ScenarioError
+from wmr_mujoco.config.schema import MotorSection, RobotSection, ScenarioError, build
 from wmr_mujoco.model import CONTACT, ContactSettings
 from wmr_mujoco.model.ground import (
     FLAT,
     MAX_TERRAIN_CELLS,
-    Bump,
-    FrictionRegion,
     Ground,
-    Obstacle,
-    Ramp,
-    Step,
-    Terrain,
     ground_height,
 )
 from wmr_mujoco.model.payload import DECK_WIDTH_FRACTION, Payload, combined
@@ -46,24 +40,20 @@ class Physics:
     """The physics of a scenario beyond the paper (defaults: none of it).
 
     Attributes:
+        casters: casters on the centre line (``robot.casters``): 2, or 1 (front only).
+        suspension: how they carry the chassis (``robot.suspension``): sprung or rigid.
         ground: the ground (:class:`~wmr_mujoco.model.ground.Ground`).
         contact: contact and solver settings.
         payload: a payload on the deck, or None.
         motor: DC motors, or None (ideal torque sources).
-        casters: casters on the centre line (``robot.casters``): 2, or 1 (front only).
-        suspension: how they carry the chassis (``robot.suspension``): sprung or rigid.
     """
 
+    casters: int
+    suspension: Suspension
     ground: Ground = FLAT
     contact: ContactSettings = CONTACT
     payload: Payload | None = None
     motor: MotorParams | None = None
-    casters: int = 2
-    suspension: Suspension = "sprung"
-
-
-def _pair(v: Any) -> tuple[float, float]:
-    return (float(v[0]), float(v[1]))
 
 
 def check_start(
@@ -103,32 +93,25 @@ def check_start(
 
 def ground_of(table: dict[str, Any]) -> Ground:
     """The :class:`Ground` of the validated ``ground`` section."""
-    g = table
-    ramps = tuple(Ramp(_pair(r["x"]), r["height"], r["length"], _pair(r["y"])) for r in g["ramps"])
-    for i, ramp in enumerate(ramps):
+    ground: Ground = build(Ground, table)
+    for i, ramp in enumerate(ground.ramps):
         if ramp.x[1] - ramp.x[0] < 2.0 * ramp.length:
             raise ScenarioError(
                 f"ground.ramps.{i}: x spans {ramp.x[1] - ramp.x[0]:g} m, less than its two "
                 f"inclines of length {ramp.length:g} m"
             )
-    bumps = tuple(Bump(b["x"], b["height"], b["radius"], _pair(b["y"])) for b in g["bumps"])
-    for i, bump in enumerate(bumps):
+    for i, bump in enumerate(ground.bumps):
         if 0.0 < bump.radius < bump.height:
             raise ScenarioError(
                 f"ground.bumps.{i}.radius: {bump.radius:g} m is below the height "
                 f"{bump.height:g} m (0 makes a half-cylinder)"
             )
-    obstacles = []
-    for i, o in enumerate(g["obstacles"]):
-        n = 3 if o["shape"] == "box" else 2
-        if len(o["size"]) != n:
+    for i, o in enumerate(ground.obstacles):
+        n = 3 if o.shape == "box" else 2
+        if len(o.size) != n:
             what = "[length, width, height]" if n == 3 else "[diameter, height]"
-            raise ScenarioError(f"ground.obstacles.{i}.size: a {o['shape']} takes {what}")
-        obstacles.append(
-            Obstacle(o["shape"], _pair(o["pos"]), tuple(o["size"]), o["yaw"], o["friction"])
-        )
-    t = g["terrain"]
-    terrain = Terrain(t["amplitude"], t["wavelength"], tuple(t["area"]), t["seed"])
+            raise ScenarioError(f"ground.obstacles.{i}.size: a {o.shape} takes {what}")
+    terrain = ground.terrain
     if terrain.amplitude > 0.0:
         nrow, ncol = terrain.shape
         if nrow * ncol > MAX_TERRAIN_CELLS:
@@ -136,41 +119,20 @@ def ground_of(table: dict[str, Any]) -> Ground:
                 f"ground.terrain: {nrow} x {ncol} grid points (a step of wavelength / 8 over "
                 f"the area); at most {MAX_TERRAIN_CELLS} (raise wavelength or shrink area)"
             )
-    return Ground(
-        friction=g["friction"],
-        slope=g["slope"],
-        slope_heading=g["slope_heading"],
-        regions=tuple(
-            FrictionRegion(_pair(r["x"]), _pair(r["y"]), r["friction"]) for r in g["regions"]
-        ),
-        steps=tuple(Step(_pair(s["x"]), s["height"], _pair(s["y"])) for s in g["steps"]),
-        bumps=bumps,
-        ramps=ramps,
-        terrain=terrain,
-        obstacles=tuple(obstacles),
-    )
+    return ground
 
 
 def contact_of(table: dict[str, Any], dt: float) -> ContactSettings:
     """The contact settings of the validated ``contact`` section for the physics step ``dt``."""
-    c = table
-    solref = c["solref"]
-    time_constant, damping = (0.0, CONTACT.damping_ratio) if solref == "auto" else solref
-    if solref != "auto" and time_constant < 2.0 * dt * (1 - 1e-9):
-        raise ScenarioError(
-            f"contact.solref: time constant {time_constant:g} s is below 2 sim.dt = "
-            f"{2.0 * dt:g} s, the stiffest MuJoCo allows (it would silently use that)"
-        )
-    return ContactSettings(
-        impratio=c["impratio"],
-        noslip_iterations=c["noslip_iterations"],
-        damping_ratio=damping,
-        solimp=tuple(c["solimp"]),
-        condim=c["condim"],
-        solref_time=time_constant,
-        torsional=c["torsional_friction"],
-        rolling=c["rolling_friction"],
-    )
+    contact: ContactSettings = build(ContactSettings, table)
+    if not isinstance(contact.solref, str):  # not "auto"
+        time_constant = contact.solref[0]
+        if time_constant < 2.0 * dt * (1 - 1e-9):
+            raise ScenarioError(
+                f"contact.solref: time constant {time_constant:g} s is below 2 sim.dt = "
+                f"{2.0 * dt:g} s, the stiffest MuJoCo allows (it would silently use that)"
+            )
+    return contact
 
 
 def payload_of(
@@ -178,17 +140,9 @@ def payload_of(
 ) -> Payload | None:
     """The payload of the validated ``payload`` section (None for mass 0), checked against
     the deck of ``robot`` and the support polygon of its wheels and casters."""
-    p = table
-    if p["mass"] == 0.0:
+    if table["mass"] == 0.0:
         return None
-    payload = Payload(
-        p["mass"],
-        _pair(p["position"]),
-        tuple(p["size"]),
-        p["mode"],
-        p["release"],
-        p["friction"],
-    )
+    payload: Payload = build(Payload, table)
     one_robot(robot, "the payload on the deck")
     if payload.mode == "slide" and payload.release > 0.0:
         raise ScenarioError(
@@ -222,18 +176,8 @@ def payload_of(
 
 def motor_of(table: dict[str, Any]) -> MotorParams | None:
     """The motors of the validated ``motor`` section (None unless enabled)."""
-    m = table
-    if not m["enabled"]:
-        return None
-    return MotorParams(
-        resistance=m["resistance"],
-        inductance=m["inductance"],
-        torque_constant=m["torque_constant"],
-        back_emf_constant=m["back_emf_constant"],
-        gear_ratio=m["gear_ratio"],
-        voltage_limit=m["voltage_limit"],
-        current_limit=m["current_limit"],
-    )
+    section: MotorSection = build(MotorSection, table)
+    return section.motor if section.enabled else None
 
 
 def check_casters(robot: RobotParams, caster: Caster, casters: int) -> None:
@@ -256,7 +200,8 @@ def check_casters(robot: RobotParams, caster: Caster, casters: int) -> None:
 
 def physics_of(table: dict[str, Any], robot: RobotParams, caster: Caster, dt: float) -> Physics:
     """Everything of :class:`Physics` from a validated scenario table."""
-    casters = table["robot"]["casters"]
+    variant: RobotSection = build(RobotSection, table["robot"], params=robot)
+    casters = variant.casters
     check_casters(robot, caster, casters)
     ground = ground_of(table["ground"])
     if ground != FLAT:
@@ -269,7 +214,7 @@ def physics_of(table: dict[str, Any], robot: RobotParams, caster: Caster, dt: fl
         payload=payload_of(table["payload"], robot, caster, casters),
         motor=motor_of(table["motor"]),
         casters=casters,
-        suspension=table["robot"]["suspension"],
+        suspension=variant.suspension,
     )
 
 

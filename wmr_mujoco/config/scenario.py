@@ -33,29 +33,29 @@ from wmr_mujoco.config.physics import Physics, physics_of
 from wmr_mujoco.config.plausibility import NotColumnwise
 from wmr_mujoco.config.schema import (
     SCHEMA,
+    DisturbanceSection,
     Interval,
+    OutputOptions,
+    ReferenceSpec,
+    RobotSection,
     ScenarioError,
+    SimSection,
+    build,
     check_depth,
-    choice,
     defaults,
     flat_keys,
-    integer,
-    is_number,
-    number,
+    plain,
     show,
-    unknown_key,
     validate,
-    vector,
 )
 from wmr_mujoco.control import (
     BUILTIN_CONTROLLERS,
     ControllerSpec,
-    KinematicGains,
     PluginError,
-    TorqueGains,
     available_controllers,
     plugin_factory,
 )
+from wmr_mujoco.keys import FINITE, choice, integer, is_number, unknown_key, vector
 from wmr_mujoco.outputs import special_kind
 from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.motor import MotorParams
@@ -63,13 +63,6 @@ from wmr_mujoco.sim import SensorOptions, SimOptions, whole_multiple
 
 
 # --------------------------------------------------------------------------- the scenario
-@dataclass(frozen=True)
-class ReferenceSpec:
-    kind: str
-    phi0: float | str
-    options: dict[str, Any]
-
-
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario: the project's dataclasses plus the resolved table.
@@ -86,10 +79,10 @@ class Scenario:
         sim: runner options.
         plant: ``mujoco`` or ``analytic``.
         analytic_model: dynamic model of the analytic plant.
-        output: the ``output`` table.
-        table: the full resolved table (every key), as TOML would hold it.
+        output: what the run writes and streams.
         physics: ground, contact settings, payload and motors (``docs/physics.md``); the
             motors and encoders are also in ``sim`` (what the step loop takes).
+        table: the full resolved table (every key), as TOML would hold it.
     """
 
     name: str
@@ -104,10 +97,10 @@ class Scenario:
     sim: SimOptions
     plant: str
     analytic_model: str
-    output: dict[str, Any]
+    output: OutputOptions
+    physics: Physics
     table: dict[str, Any]
     limits: Limits = field(default_factory=Limits, compare=False, repr=False)
-    physics: Physics = field(default_factory=Physics)
 
     def to_toml(self) -> str:
         """The resolved scenario as TOML (every key, defaults filled in)."""
@@ -115,7 +108,7 @@ class Scenario:
 
     def with_overrides(self, sets: Mapping[str, Any]) -> Scenario:
         """A new scenario with dotted keys replaced by (already typed) values."""
-        table = _plain(self.table)  # a copy: the table holds only dicts, lists and scalars
+        table = plain(self.table)  # a copy: the table holds only dicts, lists and scalars
         for key, value in sets.items():
             set_dotted(table, key, value)
         return from_table(table, name=self.name, limits=self.limits)
@@ -195,7 +188,7 @@ def _signature_keys(fn: Callable[..., Any]) -> dict[str, inspect.Parameter]:
 def _pair(key: str, v: Any) -> Any:
     """A number or two numbers (right, left or x, y), kept as given."""
     if is_number(v):
-        return number()(key, v)
+        return FINITE(key, v)
     return list(vector(2, broadcast=False)(key, v))
 
 
@@ -215,7 +208,7 @@ def _point_list(key: str, v: Any) -> list[list[float]]:
 # How each annotation of a path or disturbance constructor is checked (its signature is
 # the schema of the kind's own keys); anything else falls back to _check_loose.
 _BY_ANNOTATION: dict[str, Callable[[str, Any], Any]] = {
-    "float": number(),
+    "float": FINITE,
     "int": integer(1, hi=4096),
     "Pair": _pair,
     "Sequence[float]": lambda k, v: list(vector(2, broadcast=False)(k, v)),
@@ -241,7 +234,7 @@ def _check_options(
 def _check_loose(key: str, value: Any) -> Any:
     """Numbers finite, lists of finite numbers, strings and booleans as they are."""
     if is_number(value):
-        return number()(key, value)
+        return FINITE(key, value)
     if isinstance(value, list):
         return [_check_loose(f"{key}[{i}]", v) for i, v in enumerate(value)]
     if isinstance(value, (str, bool)):
@@ -272,7 +265,7 @@ def from_table(
     if not isinstance(raw, Mapping):
         raise ScenarioError(f"scenario: expected a table, got {show(raw)}")
     check_depth(raw, "")
-    table = _plain(_DEFAULTS)
+    table = plain(_DEFAULTS)
     raw = dict(raw)
     ref_raw = _section(raw, "reference")
     dist_raw = _section(raw, "disturbance")
@@ -404,25 +397,8 @@ def _checked_sim(
     """
     s = table["sim"]
     odometry = {} if nominal is None else {"odometry_r": nominal.r, "odometry_b": nominal.b}
-    sensor = SensorOptions(
-        pose_noise=tuple(s["sensor"]["pose_noise"]),
-        velocity_noise=tuple(s["sensor"]["velocity_noise"]),
-        delay=s["sensor"]["delay"],
-        encoder_cpr=s["sensor"]["encoder_cpr"],
-        **odometry,
-    )
-    sim = SimOptions(
-        duration=s["duration"],
-        dt=s["dt"],
-        control_dt=s["control_dt"],
-        pose0=tuple(s["pose0"]),
-        v0=tuple(s["v0"]),
-        max_position_error=s["max_position_error"],
-        max_torque=s["max_torque"],
-        seed=s["seed"],
-        sensor=sensor,
-        motor=motor,
-    )
+    sensor = build(SensorOptions, s["sensor"], **odometry)
+    sim = build(SimOptions, s, sensor=sensor, motor=motor)
     try:
         sim.substeps()
         n_steps = sim.n_steps()
@@ -446,8 +422,8 @@ def _checked_reference(table: dict[str, Any], limits: Limits) -> ReferenceSpec:
     _, n_steps, delay_steps = _checked_sim(table)
     d = float(table["robot"]["d"])
     r = table["reference"]
-    ref = ReferenceSpec(
-        r["kind"], r["phi0"], {k: v for k, v in r.items() if k not in ("kind", "phi0")}
+    ref = build(
+        ReferenceSpec, r, options={k: v for k, v in r.items() if k not in SCHEMA["reference"]}
     )
     frozen = _frozen(ref.options)
     _check_memory(table, ref, d, frozen, n_steps, delay_steps, limits)
@@ -579,7 +555,7 @@ class OverrideChecker:
                 for part in reversed(parts):
                     wrapped = {part: wrapped}
                 check_depth(wrapped, "")
-            clean[key] = _plain(spec.check(key, value))
+            clean[key] = plain(spec.check(key, value))
         else:
             if all(c.check is not None for c in checks):
                 table = _with_values(self.base.table, clean)
@@ -621,41 +597,35 @@ def _with_values(table: dict[str, Any], values: Mapping[str, Any]) -> dict[str, 
 def _build(table: dict[str, Any], name: str, limits: Limits) -> Scenario:
     robot = _checked_robot(table)
     nominal = _checked_nominal(table)
-    c = table["controller"]
-    torque_opts: dict[str, Any] = {
-        k: tuple(v) if isinstance(v, list) else v for k, v in c["torque"].items()
-    }
-    spec = ControllerSpec(
+    spec = build(
+        ControllerSpec,
+        table["controller"],
         type=_checked_controller_type(table),
-        model=c["model"],
         nominal=nominal,
-        kinematic=KinematicGains(**c["kinematic"]),
-        torque=TorqueGains(**torque_opts),
-        options=dict(c["options"]),
     )
     physics = _checked_physics(table)
     sim, _, _ = _checked_sim(table, nominal=nominal, motor=physics.motor)
     ref = _checked_reference(table, limits)
-    s = table["sim"]
-    # Normalise the table to plain TOML types (tuples -> lists).
-    clean = _plain(table)
+    variant = build(RobotSection, table["robot"], params=robot)
+    plants = build(SimSection, table["sim"], options=sim)
+    disturbance = build(DisturbanceSection, table["disturbance"])
     return Scenario(
         name=name,
         description=table["description"],
         robot=robot,
-        caster=table["robot"]["caster"],
-        wheel=table["robot"]["wheel"],
+        caster=variant.caster,
+        wheel=variant.wheel,
         controller=spec,
         reference=ref,
-        disturbance_terms=tuple(table["disturbance"]["terms"]),
-        disturbance_scale=table["disturbance"]["scale"],
+        disturbance_terms=disturbance.terms,
+        disturbance_scale=disturbance.scale,
         sim=sim,
-        plant=s["plant"],
-        analytic_model=s["analytic_model"],
-        output=dict(table["output"]),
-        table=clean,
-        limits=limits,
+        plant=plants.plant,
+        analytic_model=plants.analytic_model,
+        output=build(OutputOptions, table["output"]),
         physics=physics,
+        table=plain(table),  # plain TOML types (tuples -> lists)
+        limits=limits,
     )
 
 
@@ -763,15 +733,6 @@ def reference_for(scn: Scenario) -> ref_mod.PathReference:
 
 
 _DEFAULTS = defaults(SCHEMA)
-
-
-def _plain(x: Any) -> Any:
-    """A copy of a TOML value with tuples as lists (and much faster than ``copy.deepcopy``)."""
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    return x
 
 
 # --------------------------------------------------------------------------- loading

@@ -24,13 +24,24 @@ and a Python controller it builds runs behind a
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
 
 from wmr_mujoco.control.guard import GuardedController, PluginError, describe, raised
 from wmr_mujoco.control.protocol import Controller, Pair, StepController
 from wmr_mujoco.control.two_loop import TwoLoop, TwoLoopController
+from wmr_mujoco.keys import (
+    FINITE,
+    NON_NEGATIVE,
+    POSITIVE,
+    any_table,
+    choice,
+    param,
+    section,
+    string,
+    vector,
+)
 from wmr_mujoco.laws.codes import DHatLaw, names, parse
 from wmr_mujoco.laws.sliding import (
     BoundaryFeedback,
@@ -44,7 +55,7 @@ from wmr_mujoco.laws.sliding import (
     SlidingModeConfig,
 )
 from wmr_mujoco.laws.tracking import KinematicConfig
-from wmr_mujoco.names import DynamicModel
+from wmr_mujoco.names import DYNAMIC_MODELS, DynamicModel
 from wmr_mujoco.params import RobotParams
 
 ENTRY_POINT_GROUP = "wmr_mujoco.controllers"
@@ -58,70 +69,64 @@ order of :mod:`wmr_mujoco.laws.sliding`."""
 
 @dataclass(frozen=True)
 class KinematicGains:
-    """Kinematic loop options (scenario section ``controller.kinematic``).
+    """Kinematic loop options (scenario section ``controller.kinematic``); the ``corrected``
+    law is ``docs/errata.md#eq-10-sign``."""
 
-    Attributes:
-        k1, k2: gains of eq. 9.
-        d_hat_law: ``corrected`` (default, ``docs/errata.md#eq-10-sign``), ``printed``, ``fixed``.
-        d_hat0: initial estimate of ``d`` (m).
-    """
-
-    k1: float = 0.1
-    k2: float = 0.1
-    d_hat_law: str = "corrected"
-    d_hat0: float = 0.0
+    k1: float = param(0.1, POSITIVE, "gain k1 of eq. 9", "1/s")
+    k2: float = param(0.1, POSITIVE, "gain k2 of eq. 9", "1/m")
+    d_hat_law: str = param(
+        "corrected", choice(D_HAT_LAWS), "d_hat law of eq. 10: corrected (default), printed, fixed"
+    )
+    d_hat0: float = param(0.0, FINITE, "initial estimate of d", "m")
 
 
 @dataclass(frozen=True)
 class TorqueGains:
     """Torque loop options (scenario section ``controller.torque``); see
-    :mod:`wmr_mujoco.laws.sliding`.
+    :mod:`wmr_mujoco.laws.sliding`."""
 
-    Attributes:
-        lam: ``Lambda`` of eq. 12 per channel (1/s).
-        K: ``K`` of eq. 21 per channel.
-        K_d: ``K_d`` of eq. 23 per channel.
-        k_s: switching gain of eq. 18 (``smc``, ``smc_boundary``).
-        boundary_layer: boundary-layer width (``smc_boundary``).
-        realisation: discrete realisation of the ``e_v''`` term.
-        filter_bandwidth: bandwidth of the ``filtered`` realisation (rad/s).
-        kp, ki: gains of ``computed_torque``.
-        tau_max: torque saturation (N m); 0 means none.
-        tau_d_hat0: initial disturbance estimate (N m).
-    """
-
-    lam: Pair = (25.0, 25.0)
-    K: Pair = (0.09, 0.09)
-    K_d: Pair = (2.0, 2.0)
-    k_s: Pair = (5.0, 6.0)
-    boundary_layer: Pair = (0.5, 0.5)
-    realisation: str = "implicit"
-    filter_bandwidth: float = 100.0
-    kp: Pair = (10.0, 10.0)
-    ki: Pair = (0.0, 0.0)
-    tau_max: float = 0.0
-    tau_d_hat0: Pair = (0.0, 0.0)
+    lam: Pair = param(
+        (25.0, 25.0), vector(2, 0.0, lo_open=True), "Lambda of eq. 12, per channel u, w", "1/s"
+    )
+    K: Pair = param((0.09, 0.09), vector(2, 0.0), "K of eq. 21, per channel")
+    K_d: Pair = param((2.0, 2.0), vector(2, 0.0, lo_open=True), "K_d of eq. 23, per channel")
+    k_s: Pair = param((5.0, 6.0), vector(2, 0.0), "switching gain of eq. 18 (smc, smc_boundary)")
+    boundary_layer: Pair = param(
+        (0.5, 0.5), vector(2, 0.0, lo_open=True), "boundary layer width (smc_boundary)"
+    )
+    realisation: str = param(
+        "implicit",
+        choice(REALISATIONS),
+        "discrete realisation of the e_v'' term: " + ", ".join(REALISATIONS),
+    )
+    filter_bandwidth: float = param(
+        100.0, POSITIVE, "bandwidth of the filtered realisation", "rad/s"
+    )
+    kp: Pair = param((10.0, 10.0), vector(2, 0.0), "proportional gain of computed_torque", "1/s")
+    ki: Pair = param((0.0, 0.0), vector(2, 0.0), "integral gain of computed_torque", "1/s^2")
+    tau_max: float = param(0.0, NON_NEGATIVE, "torque saturation ({unit}); 0 = none", "N m")
+    tau_d_hat0: Pair = param((0.0, 0.0), vector(2), "initial disturbance estimate", "N m")
 
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """Everything needed to build a controller (scenario section ``controller``).
+    """Everything needed to build a controller (scenario section ``controller``): the
+    controller's nominal parameters are separate from the plant's."""
 
-    Attributes:
-        type: registered controller name.
-        model: the controller's dynamic model (``printed``, ``physical``, ``physical_wheels``).
-        nominal: the controller's nominal parameters (separate from the plant's).
-        kinematic: kinematic loop options.
-        torque: torque loop options.
-        options: free-form options for third-party controllers.
-    """
-
-    type: str = "asmc"
-    model: DynamicModel = "physical_wheels"
-    nominal: RobotParams = field(default_factory=RobotParams)
-    kinematic: KinematicGains = field(default_factory=KinematicGains)
-    torque: TorqueGains = field(default_factory=TorqueGains)
-    options: dict[str, Any] = field(default_factory=dict)
+    type: str = param(
+        "asmc", string, "controller name: asmc, smc, smc_boundary, computed_torque or a plugin"
+    )
+    model: DynamicModel = param(
+        "physical_wheels",
+        choice(DYNAMIC_MODELS),
+        "controller's dynamic model: " + ", ".join(DYNAMIC_MODELS),
+    )
+    nominal: RobotParams = section(RobotParams, "controller's nominal model")
+    kinematic: KinematicGains = section(KinematicGains)
+    torque: TorqueGains = section(TorqueGains)
+    options: dict[str, Any] = param(
+        factory=dict, check=any_table, doc="free-form options passed to plugin controllers"
+    )
 
 
 def _pair(x: Any) -> Pair:

@@ -34,11 +34,25 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from wmr_mujoco.keys import (
+    SEED,
+    ScenarioError,
+    choice,
+    items,
+    number,
+    param,
+    section,
+    show,
+    sized,
+    span,
+    vector,
+)
 
 Array = NDArray[np.float64]
 Span = tuple[float, float]
@@ -81,40 +95,52 @@ RGBA = {
 }
 
 
+_SPAN = span(-EXTENT, EXTENT)
+_HEIGHT = number(0.0, lo_open=True, hi=1.0)
+_FRICTION = number(1e-3, hi=10.0)
+_ANGLE = number(-10.0, hi=10.0)
+
+
+# The extents of a region, step or ramp along the path and across it (default: wide).
+_ALONG: dict[str, Any] = {"check": _SPAN, "doc": "extent along x", "unit": "m"}
+_ACROSS: dict[str, Any] = {
+    "default": (-HALF_WIDTH, HALF_WIDTH),
+    "check": _SPAN,
+    "doc": "extent across the path",
+    "unit": "m",
+}
+
+
 @dataclass(frozen=True)
 class FrictionRegion:
-    """A rectangle of the floor with its own sliding friction (e.g. ice: 0.05).
+    """A rectangle of the floor with its own sliding friction (e.g. ice: 0.05)."""
 
-    Attributes:
-        x: ``(x0, x1)`` extent along x (m), ``x0 < x1``.
-        y: ``(y0, y1)`` extent along y (m).
-        friction: sliding friction coefficient of the region.
-    """
-
-    x: Span
-    y: Span = (-HALF_WIDTH, HALF_WIDTH)
-    friction: float = 0.05
+    x: Span = param(**_ALONG)
+    y: Span = param(**_ACROSS)
+    friction: float = param(0.05, _FRICTION, "sliding friction, 0.001 to 10", required=True)
 
 
 @dataclass(frozen=True)
 class Step:
-    """A raised slab of height ``height`` (m) from ``x[0]`` to ``x[1]``: a step up, then down."""
+    """A raised slab from ``x[0]`` to ``x[1]``: a step up, then down."""
 
-    x: Span
-    height: float
-    y: Span = (-HALF_WIDTH, HALF_WIDTH)
+    x: Span = param(**_ALONG)
+    height: float = param(check=_HEIGHT, doc="height ({unit}), up to 1", unit="m")
+    y: Span = param(**_ACROSS)
 
 
 @dataclass(frozen=True)
 class Bump:
-    """A cylinder lying across the path (axis along y) at ``x``, sticking out ``height`` (m)
-    above the floor; ``radius`` (m, at least ``height``; 0: equal to it, a half-cylinder)
+    """A cylinder lying across the path (axis along y) at ``x``, sticking out ``height``
+    above the floor; a ``radius`` of at least ``height`` (0: equal to it, a half-cylinder)
     makes it flatter."""
 
-    x: float
-    height: float
-    radius: float = 0.0
-    y: Span = (-HALF_WIDTH, HALF_WIDTH)
+    x: float = param(check=number(-EXTENT, hi=EXTENT), doc="position along x", unit="m")
+    height: float = param(check=_HEIGHT, doc="height above the floor ({unit}), up to 1", unit="m")
+    radius: float = param(
+        0.0, number(0.0, hi=10.0), "cylinder radius ({unit}), 0 (= height) or >= height", "m"
+    )
+    y: Span = param(**_ACROSS)
 
     @property
     def cylinder_radius(self) -> float:
@@ -124,12 +150,14 @@ class Bump:
 @dataclass(frozen=True)
 class Ramp:
     """Up an incline of horizontal run ``length`` to ``height``, flat, then down, between
-    ``x[0]`` and ``x[1]`` (m); ``x[1] - x[0] >= 2 length``."""
+    ``x[0]`` and ``x[1]``; ``x[1] - x[0] >= 2 length``."""
 
-    x: Span
-    height: float
-    length: float
-    y: Span = (-HALF_WIDTH, HALF_WIDTH)
+    x: Span = param(**_ALONG)
+    height: float = param(check=_HEIGHT, doc="height of the plateau ({unit}), up to 1", unit="m")
+    length: float = param(
+        check=number(1e-3, hi=100.0), doc="horizontal run of each incline", unit="m"
+    )
+    y: Span = param(**_ACROSS)
 
     @property
     def angle(self) -> float:
@@ -143,39 +171,45 @@ OBSTACLE_SHAPES: tuple[ObstacleShape, ...] = ("box", "cylinder")
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A static obstacle standing on the floor.
+    """A static obstacle standing on the floor; its sizes are full sizes."""
 
-    Attributes:
-        shape: ``box`` or ``cylinder``.
-        pos: ``(x, y)`` of its centre (m).
-        size: box ``(length, width, height)``, cylinder ``(diameter, height)`` (m, full sizes).
-        yaw: rotation about the vertical (rad).
-        friction: its sliding friction; 0: the ground's.
-    """
+    shape: ObstacleShape = param(check=choice(OBSTACLE_SHAPES), doc="box or cylinder")
+    pos: Span = param(check=vector(2, broadcast=False), doc="centre (x, y)", unit="m")
+    size: tuple[float, ...] = param(
+        check=sized((2, 3), 0.0, 50.0), doc="box [l, w, h], cylinder [diameter, h]", unit="m"
+    )
+    yaw: float = param(0.0, _ANGLE, "rotation about the vertical", "rad")
+    friction: float = param(
+        0.0, number(0.0, hi=10.0), "its sliding friction, 0 (the ground's) to 10"
+    )
 
-    shape: ObstacleShape
-    pos: Span
-    size: tuple[float, ...]
-    yaw: float = 0.0
-    friction: float = 0.0
+
+def area(key: str, v: Any) -> list[float]:
+    """``[x0, x1, y0, y1]`` within ``+-EXTENT`` with ``x0 < x1`` and ``y0 < y1`` (m)."""
+    if not isinstance(v, (list, tuple)) or len(v) != 4:
+        raise ScenarioError(f"{key}: expected [x0, x1, y0, y1] (m), got {show(v)}")
+    item = number(-EXTENT, hi=EXTENT)
+    x0, x1, y0, y1 = (item(f"{key}[{i}]", x) for i, x in enumerate(v))
+    if not (x0 < x1 and y0 < y1):
+        raise ScenarioError(f"{key}: expected x0 < x1 and y0 < y1, got {show(v)}")
+    return [x0, x1, y0, y1]
 
 
 @dataclass(frozen=True)
 class Terrain:
-    """Seeded rough terrain: a height field over ``area``.
+    """Seeded rough terrain: a height field over ``area``, none while its amplitude is 0;
+    its seed is its own (a batch varying ``sim.seed`` keeps the same terrain)."""
 
-    Attributes:
-        amplitude: peak-to-peak height (m); 0: no terrain.
-        wavelength: the dominant wavelength of the roughness (m).
-        area: ``(x0, x1, y0, y1)`` the rectangle it covers (m).
-        seed: seed of the random field (its own: a batch varying ``sim.seed`` keeps the
-            same terrain).
-    """
-
-    amplitude: float = 0.0
-    wavelength: float = 1.0
-    area: tuple[float, float, float, float] = (1.0, 15.0, -3.0, 4.0)
-    seed: int = 0
+    amplitude: float = param(
+        0.0, number(0.0, hi=0.5), "peak-to-peak height ({unit}), 0 (none) to 0.5", "m"
+    )
+    wavelength: float = param(
+        1.0, number(0.05, hi=100.0), "dominant wavelength ({unit}), 0.05 to 100", "m"
+    )
+    area: tuple[float, float, float, float] = param(
+        (1.0, 15.0, -3.0, 4.0), area, "[x0, x1, y0, y1] it covers", "m"
+    )
+    seed: int = param(0, SEED, "seed of its random field, 0 to 2^63 - 1")
 
     @property
     def spacing(self) -> float:
@@ -195,26 +229,44 @@ class Terrain:
 @dataclass(frozen=True)
 class Ground:
     """The ground of a scenario (module docstring); the default is the paper's flat floor.
+    The relief has the ground's friction; later friction regions lie over earlier ones."""
 
-    Attributes:
-        friction: sliding friction of the floor and the relief.
-        slope: inclination of the whole ground (rad), ``>= 0``.
-        slope_heading: direction in the world's xy plane in which the ground rises (rad).
-        regions: friction regions, later ones over earlier ones.
-        steps, bumps, ramps: relief on the floor.
-        terrain: rough terrain (none while its amplitude is 0).
-        obstacles: static obstacles.
-    """
-
-    friction: float = 1.0
-    slope: float = 0.0
-    slope_heading: float = 0.0
-    regions: tuple[FrictionRegion, ...] = ()
-    steps: tuple[Step, ...] = ()
-    bumps: tuple[Bump, ...] = ()
-    ramps: tuple[Ramp, ...] = ()
-    terrain: Terrain = field(default_factory=Terrain)
-    obstacles: tuple[Obstacle, ...] = ()
+    friction: float = param(
+        1.0, _FRICTION, "sliding friction of the floor and the relief, 0.001 to 10"
+    )
+    slope: float = param(
+        0.0, number(0.0, hi=0.6), "inclination of the whole ground ({unit}), 0 to 0.6", "rad"
+    )
+    slope_heading: float = param(
+        0.0, _ANGLE, "direction in which the ground rises ({unit}, world frame)", "rad"
+    )
+    regions: tuple[FrictionRegion, ...] = items(
+        FrictionRegion,
+        "friction regions {x = [x0, x1], y = [y0, y1], friction = ...}, later over earlier",
+        "friction regions",
+    )
+    steps: tuple[Step, ...] = items(
+        Step,
+        "raised slabs across the path {x = [x0, x1], height = ..., y = [y0, y1]} (m)",
+        "steps",
+    )
+    bumps: tuple[Bump, ...] = items(
+        Bump,
+        "cylinders across the path {x = ..., height = ..., radius = 0 (= height), y} (m)",
+        "bumps",
+    )
+    ramps: tuple[Ramp, ...] = items(
+        Ramp,
+        "ramps {x = [x0, x1], height = ..., length = run of each incline, y} (m)",
+        "ramps",
+    )
+    obstacles: tuple[Obstacle, ...] = items(
+        Obstacle,
+        "static obstacles {shape = box|cylinder, pos = [x, y], size = [l, w, h] | [diameter, "
+        "h], yaw = 0, friction = 0 (the ground's)} (m, rad)",
+        "obstacles",
+    )
+    terrain: Terrain = section(Terrain, "rough terrain")
 
     @property
     def raised(self) -> bool:

@@ -60,13 +60,14 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
 from dm_control import mjcf
 from numpy.typing import NDArray
 
+from wmr_mujoco.keys import ScenarioError, choice, integer, number, param, show
 from wmr_mujoco.model.actuators import DcMotor, with_native_motors, with_sensors
 from wmr_mujoco.model.ground import FLAT, GROUND_PRIORITY, Ground, add_ground
 from wmr_mujoco.model.payload import Payload, add_payload
@@ -100,9 +101,62 @@ CASTER_PRIORITY = GROUND_PRIORITY + 1
 _XML_PRECISION = 17  # digits: the XML round-trips float64 exactly (mass properties to 1e-9)
 
 
+SOLREF_TIMESTEPS = 2.0
+"""The contact time constant of ``contact.solref = "auto"``, in physics steps: the smallest
+MuJoCo allows (the smaller, the stiffer the contact)."""
+
+DAMPING_RATIO = 1.0
+"""The damping ratio of ``contact.solref = "auto"``."""
+
+Solref = str | tuple[float, float]
+
+
+def check_condim(key: str, v: Any) -> int:
+    value = integer(1, hi=6)(key, v)
+    if value not in (1, 3, 4, 6):
+        raise ScenarioError(f"{key}: expected one of 1, 3, 4, 6 (MuJoCo's condim), got {value}")
+    return value
+
+
+def check_solref(key: str, v: Any) -> str | list[float]:
+    """``"auto"`` or ``[time constant (s), damping ratio]``."""
+    if isinstance(v, str):
+        return choice(("auto",))(key, v)
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise ScenarioError(
+            f'{key}: expected "auto" or [time constant (s), damping ratio], got {show(v)}'
+        )
+    return [
+        number(0.0, lo_open=True, hi=1.0)(f"{key}[0]", v[0]),
+        number(0.0, lo_open=True, hi=100.0)(f"{key}[1]", v[1]),
+    ]
+
+
+def check_solimp(key: str, v: Any) -> list[float]:
+    """MuJoCo's ``solimp``: ``[dmin, dmax, width]`` or ``[dmin, dmax, width, midpoint,
+    power]``, ``0 < dmin <= dmax < 1``, width in m, midpoint in (0, 1), power >= 1."""
+    if not isinstance(v, (list, tuple)) or len(v) not in (3, 5):
+        raise ScenarioError(
+            f"{key}: expected [dmin, dmax, width] or [dmin, dmax, width, midpoint, power], "
+            f"got {show(v)}"
+        )
+    unit = number(0.0, lo_open=True, hi=0.9999)
+    out = [
+        unit(f"{key}[0]", v[0]),
+        unit(f"{key}[1]", v[1]),
+        number(0.0, lo_open=True, hi=1.0)(f"{key}[2]", v[2]),
+    ]
+    if out[0] > out[1]:
+        raise ScenarioError(f"{key}: needs dmin <= dmax, got {show(v)}")
+    if len(v) == 5:
+        out += [unit(f"{key}[3]", v[3]), number(1.0, hi=100.0)(f"{key}[4]", v[4])]
+    return out
+
+
 @dataclass(frozen=True)
 class ContactSettings:
-    """Contact and solver settings of the model, chosen by measurement.
+    """Contact and solver settings of the model, chosen by measurement (the scenario
+    section ``contact`` sets the first seven; the rest are the model's own).
 
     ``scripts/model_fidelity.py --sweep`` (nominal robot, 7 open-loop cases, 10 s, dt = 1 ms)
     gives the largest Pc position discrepancy from ``physical_wheels`` relative to the
@@ -116,38 +170,59 @@ class ContactSettings:
     Attributes:
         integrator: MuJoCo integrator name.
         cone: friction cone type.
-        impratio: ratio of frictional to normal constraint impedance (elliptic cone).
-        noslip_iterations: post-solver iterations that remove slip in friction dimensions.
         friction: sliding friction of wheels and floor (rolling/torsional are zero: the
             wheel contact has ``condim = 3``).
-        solref_timesteps: contact time constant of ``solref`` in physics time steps
+        solref_timesteps: the contact time constant of ``solref = "auto"`` in physics steps
             (MuJoCo needs at least 2 for stability; the smaller, the stiffer the contact).
-        damping_ratio: damping ratio of ``solref``.
-        solimp: contact impedance (3 or 5 numbers).
-        condim: contact dimension of the ground (and so of the wheels' contacts): 1
-            frictionless, 3 sliding friction, 4 also torsional, 6 also rolling.
-        solref_time: contact time constant (s); 0 (default): ``solref_timesteps`` steps.
-        torsional, rolling: torsional (m) and rolling (m) friction of the ground (condim 4, 6).
+        damping_ratio: the damping ratio of ``solref = "auto"``.
     """
 
+    condim: int = param(
+        3,
+        check_condim,
+        "contact dimension of the ground: 1 frictionless, 3 sliding, "
+        "4 + torsional, 6 + rolling friction",
+    )
+    solref: Solref = param(
+        "auto",
+        check_solref,
+        "contact [time constant (s), damping ratio]; auto = [2 sim.dt, "
+        f"{DAMPING_RATIO:g}], the stiffest MuJoCo allows",
+    )
+    solimp: tuple[float, ...] = param(
+        (0.9, 0.95, 0.001),
+        check_solimp,
+        "contact impedance [dmin, dmax, width (m)] or with [..., midpoint, power]",
+    )
+    impratio: float = param(
+        10.0,
+        number(0.1, hi=1000.0),
+        "frictional to normal impedance ratio (elliptic cone), 0.1 to 1000",
+    )
+    noslip_iterations: int = param(
+        0, integer(0, hi=1000), "noslip solver iterations after the main solver, 0 to 1000"
+    )
+    torsional_friction: float = param(
+        0.0,
+        number(0.0, hi=1.0),
+        "torsional friction of the ground ({unit}), used with condim 4 and 6",
+        "m",
+    )
+    rolling_friction: float = param(
+        0.0, number(0.0, hi=1.0), "rolling friction of the ground ({unit}), used with condim 6", "m"
+    )
     integrator: str = "implicitfast"
     cone: str = "elliptic"
-    impratio: float = 10.0
-    noslip_iterations: int = 0
     friction: float = 1.0
-    solref_timesteps: float = 2.0
-    damping_ratio: float = 1.0
-    solimp: tuple[float, ...] = (0.9, 0.95, 0.001)
-    condim: int = 3
-    solref_time: float = 0.0
-    torsional: float = 0.0
-    rolling: float = 0.0
+    solref_timesteps: float = SOLREF_TIMESTEPS
+    damping_ratio: float = DAMPING_RATIO
 
-    def solref(self, timestep: float) -> tuple[float, float]:
+    def solref_at(self, timestep: float) -> tuple[float, float]:
         """``solref = (time constant (s), damping ratio)`` for a physics step ``timestep`` (s)."""
-        if self.solref_time > 0.0:
-            return (self.solref_time, self.damping_ratio)
-        return (self.solref_timesteps * timestep, self.damping_ratio)
+        if isinstance(self.solref, str):  # "auto"
+            return (self.solref_timesteps * timestep, self.damping_ratio)
+        time_constant, damping = self.solref
+        return (float(time_constant), float(damping))
 
 
 CONTACT = ContactSettings()
@@ -464,7 +539,7 @@ def build_mjcf(
     # conaffinity 1 collides only with geoms whose contype is 1.
     root.default.geom.contype = 0
     root.default.geom.conaffinity = 1
-    root.default.geom.solref = c.solref(timestep)
+    root.default.geom.solref = c.solref_at(timestep)
     root.default.geom.solimp = c.solimp
     visual = root.default.add("default", dclass="visual")
     visual.geom.contype = 0
@@ -495,7 +570,7 @@ def build_mjcf(
             root,
             spec,
             condim=c.condim,
-            friction=(spec.friction, c.torsional, c.rolling),
+            friction=(spec.friction, c.torsional_friction, c.rolling_friction),
             material="grid",
         )
 

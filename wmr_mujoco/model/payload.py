@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
+from wmr_mujoco.keys import NON_NEGATIVE, choice, number, param, sized, vector
 from wmr_mujoco.params import RobotParams
 
 PayloadMode = Literal["fixed", "slide"]
@@ -39,23 +40,33 @@ RIDING_TOLERANCE = 0.02
 
 @dataclass(frozen=True)
 class Payload:
-    """A payload box on the deck (module docstring).
+    """A payload box on the deck (module docstring), its position in the chassis frame from
+    P0 at the start; a mass of 0 is no payload (the scenario's default)."""
 
-    Attributes:
-        mass: its mass (kg), > 0.
-        position: ``(x, y)`` of its centre in the chassis frame, from P0 (m), at the start.
-        size: ``(half length, half width, half height)`` of the box (m).
-        mode: ``fixed`` (welded, released at ``release``) or ``slide`` (rests on the deck).
-        release: time (s) the weld is switched off; 0: never.
-        friction: sliding friction between payload and deck (``slide``).
-    """
-
-    mass: float
-    position: tuple[float, float] = (0.0, 0.0)
-    size: tuple[float, float, float] = (0.15, 0.15, 0.1)
-    mode: PayloadMode = "fixed"
-    release: float = 0.0
-    friction: float = 0.5
+    mass: float = param(0.0, number(0.0, hi=1.0e4), "payload mass ({unit}); 0 = no payload", "kg")
+    position: tuple[float, float] = param(
+        (0.0, 0.0),
+        vector(2, broadcast=False),
+        "payload centre (x, y) on the deck, chassis frame from P0",
+        "m",
+    )
+    size: tuple[float, float, float] = param(
+        (0.15, 0.15, 0.1), sized((3,), 0.0, 5.0), "payload half sizes (length, width, height)", "m"
+    )
+    mode: PayloadMode = param(
+        "fixed",
+        choice(PAYLOAD_MODES),
+        "fixed (welded until payload.release) or slide (rests on the deck under friction)",
+    )
+    release: float = param(
+        0.0,
+        NON_NEGATIVE,
+        "time the weld of a fixed payload is switched off ({unit}); 0 = never",
+        "s",
+    )
+    friction: float = param(
+        0.5, number(1e-3, hi=10.0), "payload-deck sliding friction (slide), 0.001 to 10"
+    )
 
     @property
     def yaw_inertia(self) -> float:

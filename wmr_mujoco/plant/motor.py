@@ -34,28 +34,36 @@ from dataclasses import dataclass
 from functools import singledispatch
 from typing import Any, NamedTuple
 
+from wmr_mujoco.keys import number, param
+
 
 @dataclass(frozen=True)
 class MotorParams:
-    """One DC motor and its driver (the same for both wheels); SI units.
+    """One DC motor and its driver (the same for both wheels); SI units. In the module
+    docstring's terms: ``R``, ``L``, ``k_t``, ``k_e``, ``N``, ``V_max``, ``i_max``."""
 
-    Attributes:
-        resistance: armature resistance ``R`` (ohm).
-        inductance: armature inductance ``L`` (H); 0: the current follows the voltage at once.
-        torque_constant: ``k_t`` (N m/A).
-        back_emf_constant: ``k_e`` (V s/rad).
-        gear_ratio: ``N``, motor turns per wheel turn.
-        voltage_limit: the driver's supply ``V_max`` (V).
-        current_limit: the driver's current limit ``i_max`` (A).
-    """
-
-    resistance: float = 0.5
-    inductance: float = 0.0
-    torque_constant: float = 0.05
-    back_emf_constant: float = 0.05
-    gear_ratio: float = 30.0
-    voltage_limit: float = 24.0
-    current_limit: float = 30.0
+    resistance: float = param(
+        0.5, number(0.0, lo_open=True, hi=100.0), "motor armature resistance", "ohm"
+    )
+    inductance: float = param(
+        0.0,
+        number(0.0, hi=1.0),
+        "motor armature inductance ({unit}); 0 = current follows the voltage at once",
+        "H",
+    )
+    torque_constant: float = param(
+        0.05, number(0.0, lo_open=True, hi=10.0), "motor torque constant k_t", "N m/A"
+    )
+    back_emf_constant: float = param(
+        0.05, number(0.0, lo_open=True, hi=10.0), "motor back-EMF constant k_e", "V s/rad"
+    )
+    gear_ratio: float = param(30.0, number(1.0, hi=1000.0), "motor turns per wheel turn, 1 to 1000")
+    voltage_limit: float = param(
+        24.0, number(0.0, lo_open=True, hi=1000.0), "driver supply voltage", "V"
+    )
+    current_limit: float = param(
+        30.0, number(0.0, lo_open=True, hi=1000.0), "driver current limit", "A"
+    )
 
     @property
     def torque_limit(self) -> float:

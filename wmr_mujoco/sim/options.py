@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+from wmr_mujoco.keys import NON_NEGATIVE, POSITIVE, SEED, integer, number, param, section, vector
 from wmr_mujoco.plant.motor import MotorParams
 
 Pair = tuple[float, float]
@@ -13,22 +14,28 @@ Triple = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class SensorOptions:
-    """Measurement model. Noise is white Gaussian, seeded; delay is in seconds.
+    """Measurement model (scenario section ``sim.sensor``). Noise is white Gaussian, seeded
+    by ``sim.seed``; the encoders' odometry (``wmr_mujoco.sim.sensor``) assumes the
+    controller's nominal wheels.
 
     Attributes:
-        pose_noise: standard deviation of the measured ``(x, y, phi)`` (m, m, rad).
-        velocity_noise: standard deviation of the measured ``(u, w)`` (m/s, rad/s).
-        delay: measurement delay (s), a whole number of control periods.
-        encoder_cpr: wheel encoder counts per revolution; 0: the velocity is measured
-            directly (``wmr_mujoco.sim.sensor``).
         odometry_r, odometry_b: wheel radius and half axle (m) the encoders' odometry
-            assumes (the controller's nominal values).
+            assumes (the controller's nominal values, not keys of their own).
     """
 
-    pose_noise: Triple = (0.0, 0.0, 0.0)
-    velocity_noise: Pair = (0.0, 0.0)
-    delay: float = 0.0
-    encoder_cpr: int = 0
+    pose_noise: Triple = param(
+        (0.0, 0.0, 0.0), vector(3, 0.0), "std of measured (x, y, phi)", "m, m, rad"
+    )
+    velocity_noise: Pair = param((0.0, 0.0), vector(2, 0.0), "std of measured (u, w)", "m/s, rad/s")
+    delay: float = param(
+        0.0, NON_NEGATIVE, "measurement delay ({unit}), whole multiple of sim.control_dt", "s"
+    )
+    encoder_cpr: int = param(
+        0,
+        integer(0, hi=2**24),
+        "wheel encoder counts per revolution; 0 = velocity measured directly; "
+        "odometry uses controller.nominal.r and .b",
+    )
     odometry_r: float = 0.15
     odometry_b: float = 0.75
 
@@ -40,30 +47,29 @@ class SensorOptions:
 
 @dataclass(frozen=True)
 class SimOptions:
-    """Options of one run.
+    """Options of one run (scenario section ``sim``; the initial state is
+    ``docs/modelling.md#initial-conditions``).
 
     Attributes:
-        duration: simulated time (s).
-        dt: physics step (s).
-        control_dt: control period (s), a whole number of physics steps.
-        pose0: initial pose of Pc ``(x, y, phi)`` (``docs/modelling.md#initial-conditions``).
-        v0: initial ``(u, w)``.
-        max_position_error: divergence bound on the distance to the reference (m).
-        max_torque: divergence bound on ``|tau|`` (N m).
-        seed: seed of the sensor noise (and of anything else random in the run).
-        sensor: measurement model.
-        motor: DC motors between the controller and the wheels; ``None``: ideal torques.
+        motor: DC motors between the controller and the wheels; ``None``: ideal torques
+            (the scenario's ``motor`` section, not keys of ``sim``).
     """
 
-    duration: float = 60.0
-    dt: float = 1e-3
-    control_dt: float = 1e-3
-    pose0: Triple = (0.0, 0.0, 0.0)
-    v0: Pair = (0.0, 0.0)
-    max_position_error: float = 5.0
-    max_torque: float = 1.0e4
-    seed: int = 0
-    sensor: SensorOptions = field(default_factory=SensorOptions)
+    duration: float = param(60.0, POSITIVE, "simulated time", "s")
+    dt: float = param(1e-3, number(1e-6, hi=0.1), "physics step ({unit}), 1 us to 0.1 s", "s")
+    control_dt: float = param(
+        1e-3, POSITIVE, "control period ({unit}), a whole multiple of sim.dt", "s"
+    )
+    pose0: Triple = param(
+        (0.0, 0.0, 0.0), vector(3, broadcast=False), "initial pose of Pc (x, y, phi)", "m, m, rad"
+    )
+    v0: Pair = param(
+        (0.0, 0.0), vector(2, broadcast=False), "initial velocity (u, w) of P0", "m/s, rad/s"
+    )
+    max_position_error: float = param(5.0, POSITIVE, "divergence bound on the position error", "m")
+    max_torque: float = param(1.0e4, POSITIVE, "divergence bound on |tau|", "N m")
+    seed: int = param(0, SEED, "seed of everything random in the run, 0 to 2^63 - 1")
+    sensor: SensorOptions = section(SensorOptions)
     motor: MotorParams | None = None
 
     def substeps(self) -> int:

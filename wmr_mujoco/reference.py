@@ -484,6 +484,27 @@ class ReferenceSample:
     v: Array
     v_dot: Array
 
+    def row(self) -> Row:
+        """The sample as the 7 floats ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')`` the step
+        loop passes a controller (a row of its reference block)."""
+        return (*self.q.tolist(), *self.v.tolist(), *self.v_dot.tolist())
+
+    @classmethod
+    def from_row(cls, row: Sequence[float]) -> ReferenceSample:
+        """The sample of a row of 7 floats (:meth:`row`)."""
+        return cls(np.array(row[0:3]), np.array(row[3:5]), np.array(row[5:7]))
+
+
+Row = tuple[float, float, float, float, float, float, float]
+"""A reference sample as the step loop holds it: ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')``."""
+
+
+def sample_row(reference: Reference, t: float) -> Row:
+    """The reference at ``t`` (s) as a :data:`Row`: a :class:`PathReference`'s own floats, or
+    any :class:`Reference`'s sample."""
+    fast = getattr(reference, "sample_tuple", None)
+    return fast(t) if fast is not None else reference.sample(t).row()
+
 
 @runtime_checkable
 class Reference(Protocol):

@@ -19,8 +19,6 @@ from __future__ import annotations
 from functools import singledispatch
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
-import numpy as np
-
 from wmr_mujoco.reference import ReferenceSample
 
 Pair = tuple[float, float]
@@ -83,8 +81,7 @@ def control_step(
     own state; ``state`` passes through). A compiled controller registers its step
     function for its configuration's type.
     """
-    sample = ReferenceSample(np.array(ref[0:3]), np.array(ref[3:5]), np.array(ref[5:7]))
-    return controller.compute(t, pose, v, sample), state
+    return controller.compute(t, pose, v, ReferenceSample.from_row(ref)), state
 
 
 class StepController:
@@ -130,8 +127,7 @@ class StepController:
         self.state = self.initial_state(self.config)
 
     def compute(self, t: float, pose: Triple, v: Pair, ref: ReferenceSample) -> ControlOutput:
-        row = (*ref.q.tolist(), *ref.v.tolist(), *ref.v_dot.tolist())
-        out, self.state = control_step(self.config, self.state, self.dt, t, pose, v, row)
+        out, self.state = control_step(self.config, self.state, self.dt, t, pose, v, ref.row())
         return out
 
     def adaptive_state(self) -> dict[str, Any]:

@@ -22,11 +22,11 @@ from wmr_mujoco.disturbances import Disturbance
 from wmr_mujoco.plant.drive import actuate
 from wmr_mujoco.plant.motor import MotorParams, make_motor
 from wmr_mujoco.plant.mujoco import MujocoPlant
-from wmr_mujoco.reference import Reference
+from wmr_mujoco.reference import Reference, sample_row
 from wmr_mujoco.signals import WIDTH
 from wmr_mujoco.sim.loop import LoopState, control_period
 from wmr_mujoco.sim.options import SensorOptions, whole_multiple
-from wmr_mujoco.sim.sensor import NO_COUNTS, make_sensor
+from wmr_mujoco.sim.sensor import NO_COUNTS, sensor_of
 
 Array = NDArray[np.float64]
 
@@ -71,23 +71,10 @@ class MujocoControlCallback:
         self.timestep = plant.timestep
         self.control_dt = float(control_dt or plant.timestep)
         self.substeps = whole_multiple(self.control_dt, self.timestep, "control_dt", "timestep")
-        opts = sensor or SensorOptions()
-        delay = (
-            whole_multiple(opts.delay, self.control_dt, "sensor.delay", "control_dt")
-            if opts.delay > 0
-            else 0
-        )
-        self._sensor = make_sensor(
-            delay,
-            opts.noisy,
-            cpr=opts.encoder_cpr,
-            odometry_r=opts.odometry_r,
-            odometry_b=opts.odometry_b,
-        )
+        self._sensor, self._noise_std = sensor_of(sensor or SensorOptions(), self.control_dt)
         self._motor = make_motor(motor)
         self._state: LoopState | None = None
         self._tau = (0.0, 0.0)
-        self._noise_std = np.array((*opts.pose_noise, *opts.velocity_noise))
         self._rng = np.random.default_rng(seed)
         self.steps = 0
         self.calls = 0
@@ -107,7 +94,7 @@ class MujocoControlCallback:
                 if self._sensor.noisy
                 else np.zeros(5)
             )
-            ref = np.array(_sample(self.reference, k * self.control_dt))
+            ref = np.array(sample_row(self.reference, k * self.control_dt))
             if self._state is None:  # the plant's memory as its reset left it
                 self._state = LoopState(self.plant.memory, NO_COUNTS, (0.0, 0.0), None)
             _, self.last, act, self._state = control_period(
@@ -127,11 +114,3 @@ class MujocoControlCallback:
 
     def __exit__(self, *exc: object) -> None:
         mujoco.set_mjcb_control(None)
-
-
-def _sample(reference: Reference, t: float) -> tuple[float, ...]:
-    sample = getattr(reference, "sample_tuple", None)
-    if sample is not None:
-        return tuple(sample(t))
-    s = reference.sample(t)
-    return (*s.q.tolist(), *s.v.tolist(), *s.v_dot.tolist())

@@ -37,6 +37,18 @@ class SensorOptions:
         """Whether any noise is added."""
         return any(self.pose_noise) or any(self.velocity_noise)
 
+    @property
+    def noise_std(self) -> tuple[float, ...]:
+        """The standard deviations of the measured ``(x, y, phi, u, w)``."""
+        return (*self.pose_noise, *self.velocity_noise)
+
+    def delay_steps(self, control_dt: float) -> int:
+        """The delay in control periods of ``control_dt`` (s); ``ValueError`` unless a whole
+        number."""
+        if self.delay <= 0:
+            return 0
+        return whole_multiple(self.delay, control_dt, "sim.sensor.delay", "sim.control_dt")
+
 
 @dataclass(frozen=True)
 class SimOptions:
@@ -76,11 +88,7 @@ class SimOptions:
 
     def delay_steps(self) -> int:
         """The sensor delay in control periods; ``ValueError`` unless a whole number."""
-        if self.sensor.delay <= 0:
-            return 0
-        return whole_multiple(
-            self.sensor.delay, self.control_dt, "sim.sensor.delay", "sim.control_dt"
-        )
+        return self.sensor.delay_steps(self.control_dt)
 
 
 def whole_multiple(value: float, unit: float, name: str, unit_name: str) -> int:

@@ -23,6 +23,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from wmr_mujoco.sim.options import SensorOptions
+
 Array = NDArray[np.float64]
 Pair = tuple[float, float]
 Triple = tuple[float, float, float]
@@ -98,6 +100,14 @@ def make_sensor(
         WheelEncoders(int(cpr), float(odometry_r), float(odometry_b)) if cpr > 0 else NoEncoders()
     )
     return Sensor(int(delay), np.zeros((int(delay) + 1, 5)), bool(noisy), enc)
+
+
+def sensor_of(options: SensorOptions, control_dt: float) -> tuple[Sensor, Array]:
+    """The sensor of a scenario's ``sim.sensor`` section at the control period
+    ``control_dt`` (s), and the standard deviations ``(5,)`` its noise draws are scaled by."""
+    sensor = make_sensor(options.delay_steps(control_dt), options.noisy, cpr=options.encoder_cpr,
+                         odometry_r=options.odometry_r, odometry_b=options.odometry_b)  # fmt: skip
+    return sensor, np.array(options.noise_std)
 
 
 @singledispatch

@@ -43,13 +43,13 @@ from wmr_mujoco.interrupts import held_interrupts
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.plant.drive import Plant
 from wmr_mujoco.plant.motor import make_motor
-from wmr_mujoco.reference import Reference
+from wmr_mujoco.reference import Reference, sample_row
 from wmr_mujoco.signals import COLUMNS, WIDTH, Recorder, RecorderError, Signals
 from wmr_mujoco.sim import kernel
 from wmr_mujoco.sim.loop import Limits, LoopState, Sampled, Setup, Stop, run_chunk
 from wmr_mujoco.sim.metrics import RunMetrics, accumulate
 from wmr_mujoco.sim.options import SimOptions
-from wmr_mujoco.sim.sensor import NO_COUNTS, make_sensor
+from wmr_mujoco.sim.sensor import NO_COUNTS, sensor_of
 
 Array = NDArray[np.float64]
 
@@ -174,11 +174,8 @@ class Member:
         if compiled is None and not use_kernel:
             kernel.ran_interpreted(self.n_steps)
         self.rng = np.random.default_rng(options.seed)
-        so = options.sensor
-        self.sensor = make_sensor(options.delay_steps(), so.noisy, cpr=so.encoder_cpr,
-                                  odometry_r=so.odometry_r, odometry_b=so.odometry_b)  # fmt: skip
+        self.sensor, self.noise_std = sensor_of(options.sensor, control_dt)
         self.motor = make_motor(options.motor)
-        self.noise_std = np.array((*so.pose_noise, *so.velocity_noise))
         self.limits = Limits(float(options.max_position_error), float(options.max_torque))
         plant.reset(options.pose0, options.v0)
         controller.reset(control_dt)
@@ -516,20 +513,12 @@ def _reference_source(
             return out
 
         return Sampled(), compiled_block
-    sample = getattr(reference, "sample_tuple", None) or _tuple_sampler(reference)
 
     def python_block(k0: int, n: int) -> Array:
-        return np.array([sample((k0 + i) * control_dt) for i in range(n)], np.float64).reshape(n, 7)
+        rows = [sample_row(reference, (k0 + i) * control_dt) for i in range(n)]
+        return np.array(rows, np.float64).reshape(n, 7)
 
     return Sampled(), python_block
-
-
-def _tuple_sampler(reference: Reference) -> Callable[[float], Sequence[float]]:
-    def sample(t: float) -> Sequence[float]:
-        s = reference.sample(t)
-        return (*s.q.tolist(), *s.v.tolist(), *s.v_dot.tolist())
-
-    return sample
 
 
 def _disturbance_source(

@@ -94,12 +94,10 @@ def hand_written(case: Case) -> Trace:
     for k in range(n):
         r = plant.read()
         omega = (r.wheel_speed_r, r.wheel_speed_l)
-        enc, memory = encoders(
-            sensor.encoders, memory, r.wheel_angle_r, r.wheel_angle_l, *omega, DT
-        )
-        a, currents = motor_step(
-            m, currents, case.torque, case.torque, enc.omega_r, enc.omega_l, *omega, DT
-        )
+        angle = (r.wheel_angle_r, r.wheel_angle_l)
+        enc, memory = encoders(sensor.encoders, memory, angle, omega, DT)
+        command = (case.torque, case.torque)
+        a, currents = motor_step(m, currents, command, (enc.omega_r, enc.omega_l), omega, DT)
         plant.set_torques((a.tau_r, a.tau_l))
         plant.step()
         out[k] = (a.tau_r, a.amp_r, plant.read().wheel_speed_r)

@@ -376,7 +376,8 @@ def test_the_motor_current_settles_on_its_speed_torque_line() -> None:
 
 
 def test_without_motors_the_command_passes_unchanged() -> None:
-    out, currents = motor_step(make_motor(None), (0.0, 0.0), 1.25, -3.5, 9.0, 9.0, 1.0, 1.0, 1e-3)
+    out, currents = motor_step(make_motor(None), (0.0, 0.0), (1.25, -3.5), (9.0, 9.0), (1.0, 1.0),
+                               1e-3)  # fmt: skip
     assert (out.tau_r, out.tau_l) == (1.25, -3.5) and currents == (0.0, 0.0)
 
 

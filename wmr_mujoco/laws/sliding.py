@@ -325,20 +325,33 @@ def _(realisation: Filtered) -> Memory:
     return (0.0, 0.0)
 
 
+class ChannelInput(NamedTuple):
+    """What one velocity channel of eq. 22 works with in a period.
+
+    Attributes:
+        first: no period has run yet.
+        dt: the control period (s).
+        v_star_dot: ``v*'`` of the channel.
+        ev: the velocity error ``e_v = v* - v``.
+        ev_dot_prev: ``e_v'`` of the last period, from the measured acceleration.
+        rho: the acceleration the nominal model missed in the last period.
+        comp: the channel's disturbance compensation (eq. 20).
+        integral: ``int e_v`` (eq. 12).
+    """
+
+    first: bool
+    dt: float
+    v_star_dot: float
+    ev: float
+    ev_dot_prev: float
+    rho: float
+    comp: float
+    integral: float
+
+
 @singledispatch
 def channel(
-    realisation: Any,
-    cfg: SlidingModeConfig,
-    j: int,
-    first: bool,
-    dt: float,
-    v_star_dot: float,
-    ev: float,
-    ev_dot_prev: float,
-    rho: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    realisation: Any, cfg: SlidingModeConfig, j: int, x: ChannelInput, memory: Any
 ) -> tuple[float, float, float, Any]:
     """One velocity channel ``j`` of eqs. 12, 15, 18/21 and 19/22 in the realisation
     ``realisation``: ``(a, feedback, s, memory)`` (module docstring)."""
@@ -347,128 +360,65 @@ def channel(
 
 @channel.register
 def _(
-    realisation: Implicit,
-    cfg: SlidingModeConfig,
-    j: int,
-    first: bool,
-    dt: float,
-    v_star_dot: float,
-    ev: float,
-    ev_dot_prev: float,
-    rho: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    realisation: Implicit, cfg: SlidingModeConfig, j: int, x: ChannelInput, memory: Any
 ) -> tuple[float, float, float, Any]:
-    return _solved(cfg, j, 1.0 / (2.0 * cfg.lam[j] * dt), v_star_dot, ev, ev_dot_prev, rho,
-                   comp, integral, memory)  # fmt: skip
+    return _solved(cfg, j, 1.0 / (2.0 * cfg.lam[j] * x.dt), x, memory)
 
 
 @channel.register
 def _(
-    realisation: Drop,
-    cfg: SlidingModeConfig,
-    j: int,
-    first: bool,
-    dt: float,
-    v_star_dot: float,
-    ev: float,
-    ev_dot_prev: float,
-    rho: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    realisation: Drop, cfg: SlidingModeConfig, j: int, x: ChannelInput, memory: Any
 ) -> tuple[float, float, float, Any]:
-    return _solved(cfg, j, 0.0, v_star_dot, ev, ev_dot_prev, rho, comp, integral, memory)
+    return _solved(cfg, j, 0.0, x, memory)
 
 
 def _solved(
-    cfg: SlidingModeConfig,
-    j: int,
-    c: float,
-    g: float,
-    ev: float,
-    ev_dot_prev: float,
-    rho: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    cfg: SlidingModeConfig, j: int, c: float, x: ChannelInput, memory: Any
 ) -> tuple[float, float, float, Any]:
     """:class:`Implicit` (``c = 1 / (2 Lambda dt)``) and :class:`Drop` (``c = 0``)."""
-    lam = cfg.lam[j]
+    lam, g, ev = cfg.lam[j], x.v_star_dot, x.ev
     # Eqs. 15 and 22 with the unknown acceleration a moved to the left-hand side.
-    known = equivalent_control(g, c * (g - ev_dot_prev), ev, lam) + comp + rho
-    s0 = surface(g, ev, integral, lam)  # eq. 12 at e_v' = v*' (a moved left)
+    known = equivalent_control(g, c * (g - x.ev_dot_prev), ev, lam) + x.comp + x.rho
+    s0 = surface(g, ev, x.integral, lam)  # eq. 12 at e_v' = v*' (a moved left)
     a, fb, s = solve_implicit(cfg.feedback, j, known, s0, c)
-    a_eq = equivalent_control(g, c * (g - a - ev_dot_prev), ev, lam)
-    return control_acceleration(a_eq, fb, comp), fb, s, memory
+    a_eq = equivalent_control(g, c * (g - a - x.ev_dot_prev), ev, lam)
+    return control_acceleration(a_eq, fb, x.comp), fb, s, memory
 
 
 @channel.register
 def _(
-    realisation: Naive,
-    cfg: SlidingModeConfig,
-    j: int,
-    first: bool,
-    dt: float,
-    v_star_dot: float,
-    ev: float,
-    ev_dot_prev: float,
-    rho: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    realisation: Naive, cfg: SlidingModeConfig, j: int, x: ChannelInput, memory: Any
 ) -> tuple[float, float, float, Any]:
     ev_prev, ev_dot_last = memory
-    ev_dot = 0.0 if first else (ev - ev_prev) / dt
-    ev_ddot = 0.0 if first else (ev_dot - ev_dot_last) / dt
-    return _differentiated(cfg, j, v_star_dot, ev, ev_dot, ev_ddot, comp, integral,
-                           (ev, ev_dot))  # fmt: skip
+    ev_dot = 0.0 if x.first else (x.ev - ev_prev) / x.dt
+    ev_ddot = 0.0 if x.first else (ev_dot - ev_dot_last) / x.dt
+    return _differentiated(cfg, j, x, ev_dot, ev_ddot, (x.ev, ev_dot))
 
 
 @channel.register
 def _(
-    realisation: Filtered,
-    cfg: SlidingModeConfig,
-    j: int,
-    first: bool,
-    dt: float,
-    v_star_dot: float,
-    ev: float,
-    ev_dot_prev: float,
-    rho: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    realisation: Filtered, cfg: SlidingModeConfig, j: int, x: ChannelInput, memory: Any
 ) -> tuple[float, float, float, Any]:
     filt1, filt2 = memory
     wf = realisation.bandwidth
-    if first:
-        filt1 = ev
-    ev_dot = wf * (ev - filt1)  # two cascaded dirty derivatives
+    if x.first:
+        filt1 = x.ev
+    ev_dot = wf * (x.ev - filt1)  # two cascaded dirty derivatives
     ev_ddot = wf * (ev_dot - filt2)
-    return _differentiated(cfg, j, v_star_dot, ev, ev_dot, ev_ddot, comp, integral,
-                           (filt1 + dt * ev_dot, filt2 + dt * ev_ddot))  # fmt: skip
+    return _differentiated(cfg, j, x, ev_dot, ev_ddot,
+                           (filt1 + x.dt * ev_dot, filt2 + x.dt * ev_ddot))  # fmt: skip
 
 
 def _differentiated(
-    cfg: SlidingModeConfig,
-    j: int,
-    g: float,
-    ev: float,
-    ev_dot: float,
-    ev_ddot: float,
-    comp: float,
-    integral: float,
-    memory: Any,
+    cfg: SlidingModeConfig, j: int, x: ChannelInput, ev_dot: float, ev_ddot: float, memory: Any
 ) -> tuple[float, float, float, Any]:
     """:class:`Naive` and :class:`Filtered`: eqs. 12, 15 and 19/22 with ``e_v'`` and
     ``e_v''`` from ``e_v``'s own history."""
     lam = cfg.lam[j]
-    s = surface(ev_dot, ev, integral, lam)
+    s = surface(ev_dot, x.ev, x.integral, lam)
     fb = feedback_term(cfg.feedback, j, s)
-    a_eq = equivalent_control(g, ev_ddot / (2.0 * lam), ev, lam)
-    return control_acceleration(a_eq, fb, comp), fb, s, memory
+    a_eq = equivalent_control(x.v_star_dot, ev_ddot / (2.0 * lam), x.ev, lam)
+    return control_acceleration(a_eq, fb, x.comp), fb, s, memory
 
 
 # ----------------------------------------------------------------------- one period
@@ -505,14 +455,11 @@ def sliding_mode_step(
         ev_dot_prev = (state.v_star_dot_prev[0] - a_meas[0], state.v_star_dot_prev[1] - a_meas[1])
     integral = state.integral
     r = cfg.realisation
-    a_u, fb_u, s_u, mem_u = channel(
-        r, cfg, 0, state.first, dt, g[0], ev[0], ev_dot_prev[0], rho[0], comp[0], integral[0],
-        state.memory_u,
-    )  # fmt: skip
-    a_w, fb_w, s_w, mem_w = channel(
-        r, cfg, 1, state.first, dt, g[1], ev[1], ev_dot_prev[1], rho[1], comp[1], integral[1],
-        state.memory_w,
-    )  # fmt: skip
+    first = state.first
+    x_u = ChannelInput(first, dt, g[0], ev[0], ev_dot_prev[0], rho[0], comp[0], integral[0])
+    x_w = ChannelInput(first, dt, g[1], ev[1], ev_dot_prev[1], rho[1], comp[1], integral[1])
+    a_u, fb_u, s_u, mem_u = channel(r, cfg, 0, x_u, state.memory_u)
+    a_w, fb_w, s_w, mem_w = channel(r, cfg, 1, x_w, state.memory_w)
     tau = torque_for(coef, u, w, a_u, a_w)
     tau_fb = e1_inverse(coef, fb_u, fb_w)
     tau_comp = (-tau_d_hat[0], -tau_d_hat[1]) if estimate else (0.0, 0.0)

@@ -75,21 +75,10 @@ def analytic_read(p: AnalyticArrays, memory: PlantMemory) -> tuple[Reading, Plan
     return reading, memory
 
 
-@singledispatch
-def release_time(payload: Any) -> float:
-    """When the payload is released (s); never without one."""
-    return np.inf
-
-
-@release_time.register
-def _(payload: AnalyticPayload) -> float:
-    return payload.release_time
-
-
 @events.register
 def analytic_release(p: AnalyticArrays, memory: PlantMemory, t: float) -> PlantMemory:
     """At ``t`` (s) past the payload's release time, drop it from the model (once)."""
-    if memory.attached and t >= release_time(p.payload):
+    if memory.attached and t >= p.payload.release_time:
         return PlantMemory(memory.heading, False)
     return memory
 

@@ -4,6 +4,7 @@ carries."""
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -87,9 +88,26 @@ class NoPayload(NamedTuple):
 
     Attributes:
         robot: ``(m, I, m_c, d)`` of the robot (kg, kg m^2, kg, m).
+        release_time: never (s): there is nothing to release.
     """
 
     robot: tuple[float, float, float, float]
+    release_time: float = math.inf
+
+
+class Chassis(NamedTuple):
+    """The chassis frame at P0 in the world: its origin ``p`` and its heading and axle axes
+    ``h`` and ``l`` (the first two columns of its rotation matrix)."""
+
+    px: float
+    py: float
+    pz: float
+    hx: float
+    hy: float
+    hz: float
+    lx: float
+    ly: float
+    lz: float
 
 
 class MujocoPayload(NamedTuple):

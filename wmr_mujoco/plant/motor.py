@@ -79,6 +79,7 @@ class DCMotor(NamedTuple):
     i_max: float
 
 
+Pair = tuple[float, float]
 Currents = tuple[float, float]
 """The motor currents ``(right, left)`` (A): the motors' memory between control periods."""
 
@@ -156,55 +157,32 @@ def steady_torque(params: MotorParams, volt: float, omega: float) -> float:
 
 @singledispatch
 def motor_step(
-    m: Any,
-    current: Currents,
-    tau_r: float,
-    tau_l: float,
-    omega_hat_r: float,
-    omega_hat_l: float,
-    omega_r: float,
-    omega_l: float,
-    dt: float,
+    m: Any, current: Currents, tau: Pair, omega_hat: Pair, omega: Pair, dt: float
 ) -> tuple[Actuation, Currents]:
-    """One control period of ``dt`` (s): the commanded torques ``tau`` (N m) through the
-    driver (measured speeds ``omega_hat``) and the motors (true speeds ``omega``, rad/s)
-    to the wheel torques delivered, and the currents after the period."""
+    """One control period of ``dt`` (s): the commanded wheel torques ``tau`` (N m) through
+    the driver (measured wheel speeds ``omega_hat``) and the motors (true speeds ``omega``,
+    rad/s; pairs ``[right, left]``) to the wheel torques delivered, and the currents after
+    the period."""
     raise TypeError(f"not motors: {type(m).__name__}")
 
 
 @motor_step.register
 def ideal_motor_step(
-    m: NoMotor,
-    current: Currents,
-    tau_r: float,
-    tau_l: float,
-    omega_hat_r: float,
-    omega_hat_l: float,
-    omega_r: float,
-    omega_l: float,
-    dt: float,
+    m: NoMotor, current: Currents, tau: Pair, omega_hat: Pair, omega: Pair, dt: float
 ) -> tuple[Actuation, Currents]:
     """:func:`motor_step` without motors: the command itself, unchanged."""
-    return Actuation(tau_r, tau_l, 0.0, 0.0, 0.0, 0.0), current
+    return Actuation(tau[0], tau[1], 0.0, 0.0, 0.0, 0.0), current
 
 
 @motor_step.register
 def dc_motor_step(
-    m: DCMotor,
-    current: Currents,
-    tau_r: float,
-    tau_l: float,
-    omega_hat_r: float,
-    omega_hat_l: float,
-    omega_r: float,
-    omega_l: float,
-    dt: float,
+    m: DCMotor, current: Currents, tau: Pair, omega_hat: Pair, omega: Pair, dt: float
 ) -> tuple[Actuation, Currents]:
     """:func:`motor_step` of the DC motors."""
-    v_r = driver_voltage(m, tau_r, omega_hat_r)
-    v_l = driver_voltage(m, tau_l, omega_hat_l)
-    end_r, i_r = motor_current(m, current[0], v_r, omega_r, dt)
-    end_l, i_l = motor_current(m, current[1], v_l, omega_l, dt)
+    v_r = driver_voltage(m, tau[0], omega_hat[0])
+    v_l = driver_voltage(m, tau[1], omega_hat[1])
+    end_r, i_r = motor_current(m, current[0], v_r, omega[0], dt)
+    end_l, i_l = motor_current(m, current[1], v_l, omega[1], dt)
     k = m.gear * m.k_t
     return Actuation(k * i_r, k * i_l, v_r, v_l, i_r, i_l), (end_r, end_l)
 

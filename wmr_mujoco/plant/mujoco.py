@@ -38,6 +38,7 @@ from wmr_mujoco.model.payload import RIDING_TOLERANCE, Payload
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.plant.arrays import (
     V_EPS,
+    Chassis,
     MujocoAddresses,
     MujocoArrays,
     MujocoPayload,
@@ -106,8 +107,9 @@ def mujoco_read(p: MujocoArrays, memory: PlantMemory) -> tuple[Reading, PlantMem
     ratio_r = sv_r / max(abs(roll_r), abs(v_r), V_EPS)
     ratio_l = sv_l / max(abs(roll_l), abs(v_l), V_EPS)
     lateral = vby + r * wx
+    chassis = Chassis(px, py, pz, hx, hy, hz, lx, ly, lz)
     m_true, I_true, d_true, ppx, ppy, ppz, pyaw = payload_state(
-        p.payload, qpos, px, py, pz, hx, hy, hz, lx, ly, lz, p.eq_active
+        p.payload, qpos, chassis, p.eq_active
     )
     # Z-Y-X angles of the chassis: pitch from the heading axis's height, roll from the axle's.
     pitch = -math.asin(max(-1.0, min(1.0, hz)))
@@ -123,43 +125,21 @@ def mujoco_read(p: MujocoArrays, memory: PlantMemory) -> tuple[Reading, PlantMem
 
 @singledispatch
 def payload_state(
-    payload: Any,
-    qpos: Array,
-    px: float,
-    py: float,
-    pz: float,
-    hx: float,
-    hy: float,
-    hz: float,
-    lx: float,
-    ly: float,
-    lz: float,
-    eq_active: NDArray[np.bool_],
+    payload: Any, qpos: Array, c: Chassis, eq_active: NDArray[np.bool_]
 ) -> tuple[float, float, float, float, float, float, float]:
     """``(m, I, d, x, y, z, yaw)``: the robot's mass properties with the payload where it
     is (if it is on the robot) and the payload's pose (zeros without one).
 
-    ``(px, py, pz)`` is P0, ``h`` and ``l`` the chassis' heading and axle axes. The payload
-    is on the robot while welded (fixed mode), or while it rests on the deck (slide mode:
-    its bottom within :data:`RIDING_TOLERANCE` of the deck top, its centre over the deck).
+    ``c`` is the chassis frame at P0. The payload is on the robot while welded (fixed
+    mode), or while it rests on the deck (slide mode: its bottom within
+    :data:`RIDING_TOLERANCE` of the deck top, its centre over the deck).
     """
     raise TypeError(f"not a payload: {type(payload).__name__}")
 
 
 @payload_state.register
 def _(
-    payload: NoPayload,
-    qpos: Array,
-    px: float,
-    py: float,
-    pz: float,
-    hx: float,
-    hy: float,
-    hz: float,
-    lx: float,
-    ly: float,
-    lz: float,
-    eq_active: NDArray[np.bool_],
+    payload: NoPayload, qpos: Array, c: Chassis, eq_active: NDArray[np.bool_]
 ) -> tuple[float, float, float, float, float, float, float]:
     m_r, inertia_r, _, d_r = payload.robot
     return m_r, inertia_r, d_r, 0.0, 0.0, 0.0, 0.0
@@ -167,25 +147,15 @@ def _(
 
 @payload_state.register
 def _(
-    payload: MujocoPayload,
-    qpos: Array,
-    px: float,
-    py: float,
-    pz: float,
-    hx: float,
-    hy: float,
-    hz: float,
-    lx: float,
-    ly: float,
-    lz: float,
-    eq_active: NDArray[np.bool_],
+    payload: MujocoPayload, qpos: Array, c: Chassis, eq_active: NDArray[np.bool_]
 ) -> tuple[float, float, float, float, float, float, float]:
     m_r, inertia_r, m_c, d_r = payload.robot
     k = payload.qpos
     ox, oy, oz = qpos[k], qpos[k + 1], qpos[k + 2]
     ow, oqx, oqy, oqz = qpos[k + 3], qpos[k + 4], qpos[k + 5], qpos[k + 6]
     pyaw = math.atan2(2.0 * (ow * oqz + oqx * oqy), 1.0 - 2.0 * (oqy * oqy + oqz * oqz))
-    dx, dy, dz = ox - px, oy - py, oz - pz
+    dx, dy, dz = ox - c.px, oy - c.py, oz - c.pz
+    hx, hy, hz, lx, ly, lz = c.hx, c.hy, c.hz, c.lx, c.ly, c.lz
     xb = hx * dx + hy * dy + hz * dz
     yb = lx * dx + ly * dy + lz * dz
     # Third column of R: the body z axis (the cross product of the first two).
@@ -221,21 +191,10 @@ def mujoco_actuate(
 @events.register
 def mujoco_release(p: MujocoArrays, memory: PlantMemory, t: float) -> PlantMemory:
     """At ``t`` (s) past the payload's release time, switch its weld off (once)."""
-    if memory.attached and t >= release_time(p.payload):
+    if memory.attached and t >= p.payload.release_time:
         p.eq_active[0] = False
         return PlantMemory(memory.heading, False)
     return memory
-
-
-@singledispatch
-def release_time(payload: Any) -> float:
-    """When the payload is released (s); never without one."""
-    return math.inf
-
-
-@release_time.register
-def _(payload: MujocoPayload) -> float:
-    return payload.release_time
 
 
 @advance.register

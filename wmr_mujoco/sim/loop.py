@@ -123,28 +123,13 @@ def control_period(
     to hold and the state for the next period."""
     memory = events(plant, state.plant, t)
     reading, memory = read(plant, memory)
-    enc, counts = encoders(
-        sensor.encoders,
-        state.encoders,
-        reading.wheel_angle_r,
-        reading.wheel_angle_l,
-        reading.wheel_speed_r,
-        reading.wheel_speed_l,
-        dt,
-    )
+    speed = (reading.wheel_speed_r, reading.wheel_speed_l)
+    angle = (reading.wheel_angle_r, reading.wheel_angle_l)
+    enc, counts = encoders(sensor.encoders, state.encoders, angle, speed, dt)
     pose, v = sense(sensor, k, reading.x, reading.y, reading.phi, reading.u, reading.w, enc, noise)
     out, adaptive = control_step(controller, state.controller, dt, t, pose, v, ref)
-    act, currents = motor_step(
-        motor,
-        state.currents,
-        out.tau[0],
-        out.tau[1],
-        enc.omega_r,
-        enc.omega_l,
-        reading.wheel_speed_r,
-        reading.wheel_speed_l,
-        dt,
-    )
+    estimate = (enc.omega_r, enc.omega_l)
+    act, currents = motor_step(motor, state.currents, out.tau, estimate, speed, dt)
     write_row(row, t, reading, pose, v, ref, out, tau_d_r, tau_d_l, act, enc)
     return reading, out, act, LoopState(memory, counts, currents, adaptive)
 

@@ -112,45 +112,28 @@ def sensor_of(options: SensorOptions, control_dt: float) -> tuple[Sensor, Array]
 
 @singledispatch
 def encoders(
-    enc: Any,
-    memory: EncoderMemory,
-    angle_r: float,
-    angle_l: float,
-    speed_r: float,
-    speed_l: float,
-    dt: float,
+    enc: Any, memory: EncoderMemory, angle: Pair, speed: Pair, dt: float
 ) -> tuple[EncoderReading, EncoderMemory]:
-    """The encoders' counts of the hinge ``angle``s (rad) and their speed estimates over the
-    control period ``dt`` (s), and the counts to remember (module docstring)."""
+    """The encoders' counts of the hinge ``angle``s (rad, ``[right, left]``) and their speed
+    estimates over the control period ``dt`` (s), and the counts to remember (module
+    docstring)."""
     raise TypeError(f"not encoders: {type(enc).__name__}")
 
 
 @encoders.register
 def _(
-    enc: NoEncoders,
-    memory: EncoderMemory,
-    angle_r: float,
-    angle_l: float,
-    speed_r: float,
-    speed_l: float,
-    dt: float,
+    enc: NoEncoders, memory: EncoderMemory, angle: Pair, speed: Pair, dt: float
 ) -> tuple[EncoderReading, EncoderMemory]:
     # Without encoders, the true hinge speeds (rad/s).
-    return EncoderReading(0.0, 0.0, speed_r, speed_l), memory
+    return EncoderReading(0.0, 0.0, speed[0], speed[1]), memory
 
 
 @encoders.register
 def _(
-    enc: WheelEncoders,
-    memory: EncoderMemory,
-    angle_r: float,
-    angle_l: float,
-    speed_r: float,
-    speed_l: float,
-    dt: float,
+    enc: WheelEncoders, memory: EncoderMemory, angle: Pair, speed: Pair, dt: float
 ) -> tuple[EncoderReading, EncoderMemory]:
     per_rad = enc.cpr / (2.0 * math.pi)
-    c_r, c_l = math.floor(angle_r * per_rad), math.floor(angle_l * per_rad)
+    c_r, c_l = math.floor(angle[0] * per_rad), math.floor(angle[1] * per_rad)
     now = EncoderMemory(float(c_r), float(c_l), True)
     last = memory if memory.started else now  # no difference at the first reading
     om_r = (c_r - last.count_r) / (per_rad * dt)

@@ -311,7 +311,7 @@ def run_population(
     outcomes: list[RunOutcome | Exception | None] = [None] * len(scenarios)
     members: dict[int, Member] = {}
     files: dict[int, list[Path]] = {}
-    with ExitStack() as stack:
+    with held_interrupts() as noted, ExitStack() as stack:
         for i, (scn, out) in enumerate(zip(scenarios, dirs, strict=True)):
             try:
                 parts = build(scn)
@@ -335,6 +335,9 @@ def run_population(
             write_json(out / "summary.json", summary)
             files[i].append(out / "summary.json")
         outcomes[i] = RunOutcome(result, summary, out, files[i])
+    late = noted()
+    if late is not None and not any(r.interrupted for r in results):
+        pass_on(late)  # noted after the last steps (closing the logs): as in :func:`run`
     return [o if o is not None else RuntimeError("not run") for o in outcomes]
 
 

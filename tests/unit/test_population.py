@@ -8,6 +8,8 @@ reference, disturbance, noise, duration) and in what makes them separate compile
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,32 @@ def test_members_of_one_compiled_type_share_a_group_and_others_do_not() -> None:
     other = [member(*MEMBERS[i]) for i in (4, 5, 6, 7)]
     # the disturbance's terms, the torque law, the plant, the sensor: a group each
     assert len({m.key() for m in [same[0], *other]}) == 5
+
+
+class _SignalOnLastBlock:
+    """A recorder that sends this process SIGINT while it takes the run's last rows."""
+
+    def __init__(self, n_steps: int) -> None:
+        self.left = n_steps
+
+    def record_rows(self, rows: np.ndarray) -> None:
+        self.left -= len(rows)
+        if self.left <= 0:
+            signal.raise_signal(signal.SIGINT)
+
+
+def test_ctrl_c_noted_in_the_last_chunk_is_passed_on_not_lost() -> None:
+    """Every member whole, yet the signal reached the population: the caller must see it,
+    or a batch of several populations would run on to its end and exit 0."""
+    scn = config.load("paper-disturbance", ["sim.duration=0.5"])
+    parts = runner.build(scn)
+    n = round(scn.sim.duration / scn.sim.control_dt)
+    m = Member(parts.plant, parts.controller, parts.reference, parts.disturbance, scn.sim,
+               recorders=[_SignalOnLastBlock(n)], compiled=True)  # fmt: skip
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            simulate_population([m])
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert m.k == n  # the run itself was whole

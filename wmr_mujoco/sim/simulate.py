@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from wmr_mujoco.control.guard import PluginFailure
 from wmr_mujoco.control.protocol import Controller, StepController
 from wmr_mujoco.disturbances import Disturbance, table, table_block
-from wmr_mujoco.interrupts import held_interrupts
+from wmr_mujoco.interrupts import held_interrupts, pass_on
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.plant.drive import Plant
 from wmr_mujoco.plant.motor import make_motor
@@ -410,7 +410,12 @@ def simulate_population(
         finally:
             if bar is not None:
                 bar.close()
-    return [m.finish(stop is not None) for m in members]
+    results = [m.finish(stop is not None) for m in members]
+    if stop is not None and not any(r.interrupted for r in results):
+        # Noted in every member's last chunk: the runs are whole and kept, and the signal
+        # goes on to whoever runs the population (a batch stops instead of losing it).
+        pass_on(stop)
+    return results
 
 
 def _run_groups(

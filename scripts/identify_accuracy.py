@@ -14,7 +14,8 @@
    how often the 95 % intervals hold the truth, for the Newey-West (HAC) intervals the
    report gives and for ordinary least-squares ones.
 5. With ``mujoco[sysid]``: the refinement on the MuJoCo model of the paper runs' logs and
-   of the payload-drop windows (``wmr identify RUN.mcap``).
+   of the payload-drop windows (``wmr identify RUN.mcap``), rigid casters (the refinement
+   does not run on sprung ones).
 
 Deterministic (same scenario, same numbers); nothing here times anything.
 """
@@ -136,7 +137,7 @@ def refinement() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for i, (name, window) in enumerate(cases):
             out = Path(tmp) / f"{i}"
-            runner.run(config.load(name), out, log=True, progress=False)
+            runner.run(config.load(name, ["robot.suspension=rigid"]), out, log=True, progress=False)
             report = identify_log(out / "run.mcap", out / "id", window=window or (None, None))
             ref = report["refinement"]
             print(f"  {name} {window or ''}: {ref['line']}")

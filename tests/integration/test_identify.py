@@ -60,14 +60,16 @@ def run_log(root: Path, name: str, scenario: str, *sets: str) -> Path:
 
 @pytest.fixture(scope="module")
 def paper_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Rigid casters: the refinement needs them (sprung ones: every state is not logged)."""
     return run_log(tmp_path_factory.mktemp("identify"), "paper", "paper-disturbance",
-                   "sim.duration=20")  # fmt: skip
+                   "sim.duration=20", "robot.suspension=rigid")  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def drop_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``payload-drop`` to 40 s: 20 kg carried 0.3 m behind the axle until 30 s."""
-    return run_log(tmp_path_factory.mktemp("drop"), "drop", "payload-drop", "sim.duration=40")
+    return run_log(tmp_path_factory.mktemp("drop"), "drop", "payload-drop", "sim.duration=40",
+                   "robot.suspension=rigid")  # fmt: skip
 
 
 def within_target(name: str, estimate: float, truth: float) -> bool:
@@ -137,7 +139,11 @@ def test_the_refinement_says_why_it_does_not_run(drop_log: Path, tmp_path: Path)
                      (drop_log, "the model has bodies beyond the robot's")):  # fmt: skip
         line = identify_log(log, tmp_path / log.parent.name)["refinement"]["line"]
         assert line.startswith("refinement with mujoco.sysid: not run (") and why in line, line
-    log = run_log(tmp_path, "short", "paper-disturbance", "sim.duration=3")
+    sprung = run_log(tmp_path, "sprung", "paper-disturbance", "sim.duration=3")
+    line = identify_log(sprung, tmp_path / "s")["refinement"]["line"]
+    assert identify_sysid.SPRUNG in line, line
+    log = run_log(tmp_path, "short", "paper-disturbance", "sim.duration=3",
+                  "robot.suspension=rigid")  # fmt: skip
     asked = identify_log(log, tmp_path / "x", params=("m", "I"))["refinement"]["line"]
     assert "it adjusts m, I and d together" in asked
 

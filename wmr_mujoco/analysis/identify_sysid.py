@@ -63,6 +63,13 @@ UNAVAILABLE = (
 
 ROBOT_BODIES = ("world", "chassis", "wheel_right", "wheel_left")
 
+SPRUNG = (
+    "sprung casters: the log holds no state of their springs, and rollouts started from "
+    "one estimated from the chassis depart from the log more than eq. 2 does; "
+    "robot.suspension = 'rigid' runs it"
+)
+"""Why the refinement does not run on sprung casters (``docs/identify.md#refinement``)."""
+
 
 @dataclass(frozen=True)
 class Refinement:
@@ -108,6 +115,8 @@ def refine(run: LoggedRun, ident: Identification, model_xml: str | None) -> Refi
         return _not_run("the disturbance changes within a control period of several steps")
     spec = mujoco.MjSpec.from_string(model_xml)
     model = spec.compile()
+    if any(model.joint(j).name.endswith("_suspension") for j in range(model.njnt)):
+        return _not_run(SPRUNG)
     bodies = tuple(model.body(i).name for i in range(model.nbody))
     if bodies != ROBOT_BODIES:
         extra = ", ".join(b for b in bodies if b not in ROBOT_BODIES)

@@ -1,6 +1,6 @@
 """Measure every figure of docs/physics.md, draw its pictures, and write them into the page.
 
-    python scripts/physics_figures.py                  # everything (about 15 min on 2 cores)
+    python scripts/physics_figures.py                  # everything (the longest: every measurement)
     python scripts/physics_figures.py support contact  # some sections; the rest as they were
     python scripts/physics_figures.py --render         # only rewrite the page from the JSON
     python scripts/physics_figures.py --check          # exit 1 if the page is not the JSON's

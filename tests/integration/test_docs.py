@@ -1,20 +1,34 @@
-"""The README stays true: its test command is CI's, and it documents every scenario key."""
+"""The README stays a true front door: its test command is CI's, its exit codes are the
+command's, it is short, and the pages' Python examples run as printed.
+
+The lists a reader looks things up in (keys, scenarios, signals, metrics, options) are not
+kept in the README: they are generated into docs/reference/ (``tests/unit/test_docs_pages.py``
+holds them to the generator).
+"""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
 
-from wmr_mujoco import config
-from wmr_mujoco.control import BUILTIN_CONTROLLERS
+from wmr_mujoco.cli import errors
 
 ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "README.md").read_text("utf-8")
+MAX_README_LINES = 250
+# Text about the project's own history, which goes stale: issue numbers, sessions, stops.
+HISTORY = re.compile(
+    r"[Ii]ssues? #?[0-9]+|last stop|this stop|last session|this session|previous session|"
+    r"slower host"
+)
+
+
+def section(text: str, heading: str) -> str:
+    return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
 
 
 def quickstart_commands() -> list[str]:
-    section = README.split("## Quickstart", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```sh\n(.+?)\n```", section)
+    return re.findall(r"```sh\n(.+?)\n```", section(README, "Quickstart"))
 
 
 def test_quickstart_has_exactly_two_commands_and_ci_runs_the_second():
@@ -26,44 +40,45 @@ def test_quickstart_has_exactly_two_commands_and_ci_runs_the_second():
     assert test_command in ci, test_command
 
 
-def test_every_scenario_key_is_documented():
-    for key in config.key_docs():
-        assert f"| `{key}` |" in README, key
+def test_the_readme_lists_exactly_the_exit_codes_of_the_command():
+    """Every ``EXIT_*`` code of ``wmr_mujoco.cli.errors`` has a row, and no other code does."""
+    codes = {v for k, v in vars(errors).items() if k.startswith("EXIT_")}
+    rows = {int(c) for c in re.findall(r"^\| (\d+) \|", section(README, "Exit codes"), re.M)}
+    assert rows == codes, (sorted(rows - codes), sorted(codes - rows))
 
 
-def test_every_bundled_scenario_and_controller_is_in_the_readme():
-    for name in config.bundled_names():
-        assert f"| `{name}` |" in README, name
-    for name in BUILTIN_CONTROLLERS:
-        assert f"`{name}`" in README, name
+def test_the_readme_is_read_in_five_minutes():
+    lines = README.count("\n")
+    assert lines <= MAX_README_LINES, f"README.md has {lines} lines; move detail into docs/"
 
 
-def test_the_readme_states_the_limits_the_code_enforces():
-    from wmr_mujoco.cli import EXIT_INTERNAL
-    from wmr_mujoco.config import limits, plausibility
+def test_the_readme_docs_and_scripts_speak_of_the_product_only():
+    """No issue numbers or session history in the README, the pages or the scripts."""
+    files = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    files += sorted((ROOT / "scripts").glob("*.py")) + sorted((ROOT / "scripts").glob("*.sh"))
+    hits = [
+        f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
+        for path in files
+        for n, line in enumerate(path.read_text("utf-8").splitlines(), 1)
+        if HISTORY.search(line)
+    ]
+    assert not hits, "\n".join(hits)
 
-    section = README.split("### Bad input", 1)[1].split("\n### ", 1)[0]
-    assert f"| {limits.MAX_SCENARIO_BYTES // 1024**2} MiB |" in section
-    assert f"| {limits.MAX_NESTING} levels |" in section
-    assert f"| {limits.MAX_WAYPOINTS} |" in section
-    assert f"| {limits.MAX_TERMS} / 4096 |" in section
-    assert f"{plausibility.SUPPORT_MARGIN:g} b" in section
-    for name in ("r", "b", "m_c"):
-        lim = plausibility.LIMITS[name]
-        assert f"{lim.lo:g} " in section and f" {lim.hi:g} " in section, name
-    codes = README.split("### Exit codes", 1)[1].split("\n## ", 1)[0]
-    for code in (0, 1, 2, 3, 130):
-        assert f"\n| {code} |" in codes, code
-    assert EXIT_INTERNAL == 3
+
+def test_the_history_check_can_fail():
+    assert HISTORY.search("the targets of issue 12 are met")
+    assert HISTORY.search("(7.7 minutes on the slower host of the last session)")
+    assert not HISTORY.search("the issue of the estimator's bandwidth")
 
 
 def python_examples() -> list[str]:
-    section = README.split("## From Python", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```python\n(.+?)\n```", section, flags=re.S)
+    text = (ROOT / "docs" / "python.md").read_text("utf-8")
+    return re.findall(r"```python\n(.+?)\n```", text, flags=re.S)
 
 
-def test_the_python_examples_of_the_readme_run(tmp_path, monkeypatch) -> None:
-    """Each example runs as printed (in a scratch folder, and on 0.5 s of simulated time)."""
+def test_the_python_examples_of_the_docs_run(tmp_path, monkeypatch) -> None:
+    """Each example of docs/python.md runs as printed (in a scratch folder, and on 0.5 s of
+    simulated time)."""
     examples = python_examples()
     assert len(examples) == 2
     monkeypatch.chdir(tmp_path)
@@ -74,6 +89,6 @@ def test_the_python_examples_of_the_readme_run(tmp_path, monkeypatch) -> None:
             'config.load("paper-disturbance", ["sim.duration=0.5"])',
         )
         namespace: dict[str, object] = {}
-        exec(compile(code, "README.md", "exec"), namespace)
+        exec(compile(code, "docs/python.md", "exec"), namespace)
     assert (tmp_path / "runs" / "from-python" / "summary.json").is_file()
     assert namespace["cb"].calls == 5000  # type: ignore[attr-defined]

@@ -1,17 +1,24 @@
-"""The pages under docs/ stay true: their anchors, links, cited tests and scenario keys exist.
+"""The pages under docs/ stay true: the generated ones are what their generators write, and
+the anchors, links, cited tests and scenario keys of every page exist.
 
-Docstrings, the README and generated reports cite ``docs/PAGE.md#anchor``; the pages cite
-tests as ``tests/FILE.py::test_name`` and scenario keys with their defaults. Each of these
-references is checked against what is actually there: the headings of the page (anchors
-as GitHub renders them), the test functions defined in the file, and the scenario schema.
+``scripts/gen_docs.py`` writes docs/reference/ (and the README's table of commands) from the
+declarations in the code, and ``scripts/performance_page.py`` writes docs/performance.md from
+docs/bench.json: both are run here into a temporary folder and the committed files must be
+byte-equal to what they write. Docstrings, the README and generated reports cite
+``docs/PAGE.md#anchor``; the pages cite tests as ``tests/FILE.py::test_name`` and scenario
+keys with their defaults. Each of these references is checked against what is actually
+there: the headings of the page (anchors as GitHub renders them), the test functions defined
+in the file, and the scenario schema.
 """
 
 from __future__ import annotations
 
 import ast
+import json
 import os
 import re
 import subprocess
+import sys
 import tomllib
 from functools import cache
 from pathlib import Path
@@ -19,11 +26,17 @@ from typing import Any
 
 import pytest
 
-from wmr_mujoco import config, runner
+from wmr_mujoco import config
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
-PAGES = sorted(DOCS.glob("*.md"))
+PAGES = sorted(DOCS.rglob("*.md"))
+GENERATED = DOCS / "reference"
+sys.path.insert(0, str(ROOT / "scripts"))
+import gen_docs  # noqa: E402 (the script is not a package module)
+import performance_page  # noqa: E402
+
+WRITTEN = [p for p in PAGES if p.parent != GENERATED]  # the pages written by hand
 TEXT_SUFFIXES = {".py", ".md", ".toml", ".txt", ".cfg", ".ini", ".yaml", ".yml", ".json"}
 SKIP_DIRS = {".git", ".venv", "venv", "build", "dist", "runs", "__pycache__", "node_modules"}
 
@@ -98,11 +111,102 @@ def citations() -> list[tuple[str, str, str | None]]:
 
 
 def test_the_docs_pages_exist_and_the_index_links_every_page():
-    names = {p.name for p in PAGES}
-    assert {"index.md", "errata.md", "modelling.md", "mujoco.md"} <= names
+    names = {p.relative_to(DOCS).as_posix() for p in PAGES}
+    assert {"index.md", "errata.md", "modelling.md", "mujoco.md", "performance.md"} <= names
+    assert {f"reference/{p.name}" for p in gen_docs.PAGES} <= names
     index = (DOCS / "index.md").read_text("utf-8")
     for name in names - {"index.md"}:
         assert f"]({name})" in index, name
+
+
+def _differences(written: Path, committed: Path, files: list[str]) -> list[str]:
+    out = []
+    for name in files:
+        ours, theirs = written / name, committed / name
+        if not theirs.is_file():
+            out.append(f"{name}: not committed")
+        elif ours.read_bytes() != theirs.read_bytes():
+            out.append(f"{name}: differs from what the generator writes")
+    return out
+
+
+def test_the_generated_pages_are_what_the_generator_writes(tmp_path: Path):
+    """docs/reference/*.md and the README's table of commands, byte for byte, and no page in
+    docs/reference/ that the generator does not write."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "gen_docs.py"), "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    files = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.md"))
+    assert "README.md" in files and len(files) == len(gen_docs.PAGES) + 1
+    wrong = _differences(tmp_path, ROOT, files)
+    stale = {p.name for p in GENERATED.glob("*.md")} - {p.name for p in gen_docs.PAGES}
+    wrong += [f"docs/reference/{name}: no generator writes it" for name in sorted(stale)]
+    assert not wrong, "\n".join(wrong) + "\nrun python scripts/gen_docs.py"
+
+
+def test_the_performance_page_is_rendered_from_the_committed_json(tmp_path: Path):
+    page = tmp_path / "performance.md"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "performance_page.py"),
+         str(DOCS / "bench.json"), "--out", str(page)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert page.read_bytes() == (DOCS / "performance.md").read_bytes(), (
+        "docs/performance.md is not docs/bench.json's: run "
+        "python scripts/performance_page.py docs/bench.json"
+    )
+
+
+def test_the_performance_page_shows_whatever_rows_the_json_holds():
+    """Rows and targets come from the JSON with their own labels: one the bench adds is on
+    the page, with what it measures, without an edit of the renderer."""
+    bench = json.loads((DOCS / "bench.json").read_text("utf-8"))
+    bench["rows"].append(
+        {
+            "label": "(p) a population of 64 runs",
+            "value": "1.5 us/step",
+            "ratio": "x0.25",
+            "measures": "64 runs stepped together",
+        }
+    )
+    bench["targets"].append({"target": "a population at most 0.3 x", "measured": "0.25 x",
+                             "met": True})  # fmt: skip
+    text = performance_page.render(bench)
+    assert "| (p) a population of 64 runs | 1.5 us/step | x0.25 |" in text
+    assert "- **(p) a population of 64 runs**: 64 runs stepped together." in text
+    assert "| a population at most 0.3 x | 0.25 x | yes |" in text
+    for row in bench["rows"][:-1]:
+        assert f"| {performance_page.cell(row['label'])} |" in text, row["label"]
+
+
+def test_the_metric_meanings_are_the_keys_a_run_writes():
+    """``gen_docs.metric_declarations`` against the summary of a real (short, analytic) run,
+    and the generator refuses to write the page when a key has no meaning."""
+    written = gen_docs.summary_keys()
+    declared = gen_docs.metric_declarations()
+    assert set(declared) == set(written), (
+        sorted(set(declared) - set(written)),
+        sorted(set(written) - set(declared)),
+    )
+    short = dict(declared)
+    del short["chattering_index"]
+    original = gen_docs.metric_declarations
+    try:
+        gen_docs.metric_declarations = lambda: short
+        with pytest.raises(SystemExit, match="chattering_index"):
+            gen_docs.metrics_page()
+    finally:
+        gen_docs.metric_declarations = original
+
+
+def test_every_key_of_the_schema_is_on_the_keys_page():
+    """The generated page lists every key of the schema with its default, as TOML."""
+    text = (GENERATED / "keys.md").read_text("utf-8")
+    for key, (default, _) in config.key_docs().items():
+        assert f"| `{key}` | `{gen_docs.toml_value(default)}` |" in text, key
 
 
 def test_the_anchor_check_can_fail():
@@ -128,8 +232,11 @@ def test_every_docs_anchor_cited_in_the_repository_exists():
     assert not broken, "\n".join(broken)
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "page", [ROOT / "README.md", *PAGES], ids=lambda p: p.relative_to(ROOT).as_posix()
+)
 def test_links_between_pages_resolve(page: Path):
+    """Every relative link of the README and the pages names a file, and a heading there."""
     broken = []
     for target in LINK.findall(page.read_text("utf-8")):
         if re.match(r"[a-z]+:", target):  # http:, https:, mailto:
@@ -154,7 +261,7 @@ def defined_tests(file_name: str) -> frozenset[str]:
     )
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(DOCS).as_posix())
 def test_every_test_a_page_cites_exists(page: Path):
     """``tests/FILE.py::test_name`` names a test function defined in that file."""
     missing = []
@@ -166,7 +273,7 @@ def test_every_test_a_page_cites_exists(page: Path):
     assert not missing, "\n".join(missing)
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(DOCS).as_posix())
 def test_every_scenario_key_a_page_cites_exists(page: Path):
     """A backticked ``section.key`` is a key of the schema (``robot.*`` a prefix of some)."""
     keys = config.key_docs()
@@ -187,9 +294,10 @@ def _plain(value: Any) -> Any:
     return value
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+@pytest.mark.parametrize("page", WRITTEN, ids=lambda p: p.relative_to(DOCS).as_posix())
 def test_every_default_a_page_states_is_the_code_default(page: Path):
-    """``| `key` | `default` |`` rows and "`key` (default `value`)": the schema's default."""
+    """``| `key` | `default` |`` rows and "`key` (default `value`)" in a hand-written page:
+    the schema's default (the generated pages are checked whole, above)."""
     text = page.read_text("utf-8")
     stated = TABLE_KEY_DEFAULT.findall(text) + KEY_DEFAULT.findall(text)
     keys = config.key_docs()
@@ -202,26 +310,11 @@ def test_every_default_a_page_states_is_the_code_default(page: Path):
         if _plain(documented) != _plain(keys[key][0]):
             wrong.append(f"{key}: page says {value}, the code's default is {keys[key][0]!r}")
     assert not wrong, "\n".join(wrong)
-    if page.name == "index.md":
-        assert len(stated) >= 15  # the "Choices at a glance" table was read
 
 
 def test_the_default_check_can_fail():
     assert TABLE_KEY_DEFAULT.findall("| `sim.dt` | `0.002` | x |") == [("sim.dt", "0.002")]
     assert tomllib.loads("v = 0.002")["v"] != config.key_docs()["sim.dt"][0]
-
-
-def test_the_summary_metrics_table_lists_exactly_the_keys_a_run_writes():
-    """interfaces.md#summary-metrics against the summary of a real (short, analytic) run."""
-    text = (DOCS / "interfaces.md").read_text("utf-8")
-    section = text.split("\n## Summary metrics", 1)[1].split("\n## ", 1)[0]
-    documented = set(re.findall(r"^\| `(\w+)` \|", section, flags=re.M))
-    scn = config.load("paper-disturbance", ["sim.duration=0.01", "output.log=false"])
-    outcome = runner.run(scn, plant="analytic", compiled=False)
-    assert documented == set(outcome.summary), (
-        sorted(documented - set(outcome.summary)),
-        sorted(set(outcome.summary) - documented),
-    )
 
 
 SPEC_OUTSIDE = re.compile(r"\bNOTES\b|\bDESIGN\.md|shared/paper")

@@ -77,6 +77,13 @@ def table(header: Iterable[str], rows: Iterable[Iterable[str]]) -> list[str]:
     return lines
 
 
+def section(
+    title: str, prose: str, header: Iterable[str], rows: Iterable[Iterable[str]]
+) -> list[str]:
+    """A ``##`` section: its heading, a paragraph and a table."""
+    return ["", f"## {title}", "", prose, "", *table(header, rows)]
+
+
 def page(title: str, intro: str, body: list[str]) -> str:
     return "\n".join([f"# {title}", "", GENERATED, "", intro.strip(), "", *body]).rstrip() + "\n"
 
@@ -110,28 +117,26 @@ def key_declarations() -> list[Key]:
     return [Key(k, f.default, checked(f.check), f.doc) for k, f in flat_keys(SCHEMA).items()]
 
 
+def _signature(make: Callable[..., Any], skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``{argument: default, or inspect.Parameter.empty}``: the keys of a kind are its
+    constructor's arguments (as the loader checks them)."""
+    params = inspect.signature(make).parameters
+    return {n: p.default for n, p in params.items() if n not in skip}
+
+
 def path_declarations() -> list[tuple[str, dict[str, Any], str]]:
-    """``(kind, {argument: default or inspect.Parameter.empty}, doc)`` of each reference path."""
+    """``(kind, {argument: default}, doc)`` of each reference path."""
     from wmr_mujoco import reference
 
-    out = []
-    for kind in reference.REFERENCE_KINDS:
-        make = getattr(reference, kind)
-        params = inspect.signature(make).parameters
-        out.append((kind, {n: p.default for n, p in params.items()}, first_line(make.__doc__)))
-    return out
+    makers = {kind: getattr(reference, kind) for kind in reference.REFERENCE_KINDS}
+    return [(k, _signature(m), first_line(m.__doc__)) for k, m in makers.items()]
 
 
 def disturbance_declarations() -> list[tuple[str, dict[str, Any], str]]:
     """``(kind, {option: default}, doc)`` of each disturbance kind (the seed is ``sim.seed``)."""
     from wmr_mujoco.disturbances import KINDS
 
-    out = []
-    for kind, make in KINDS.items():
-        params = inspect.signature(make).parameters
-        options = {n: p.default for n, p in params.items() if n != "seed"}
-        out.append((kind, options, first_line(make.__doc__)))
-    return out
+    return [(k, _signature(m, ("seed",)), first_line(m.__doc__)) for k, m in KINDS.items()]
 
 
 def limit_declarations() -> list[tuple[str, str, str]]:
@@ -183,50 +188,35 @@ def keys_page() -> str:
     for k in keys:
         sections.setdefault(k.name.split(".", 1)[0] if "." in k.name else "top level", []).append(k)
     links = (f"[{s}](#{s.replace(' ', '-')})" for s in sections)
-    body = ["Sections: " + " · ".join(links), ""]
-    for section, rows in sections.items():
-        body += [f"## {section}", ""]
+    body = ["Sections: " + " · ".join(links)]
+    for name, rows in sections.items():
+        body += ["", f"## {name}", ""]
         body += table(
             ("key", "default", "checked", "meaning"),
             ((f"`{k.name}`", f"`{toml_value(k.default)}`", k.checked, k.doc) for k in rows),
         )
-        body.append("")
-    body += [
-        "## Reference paths",
-        "",
-        "`reference.kind` chooses the path; the other keys of `[reference]` are the arguments "
-        "of that path (`reference.phi0` is common to all):",
-        "",
-    ]
-    body += table(
-        ("`reference.kind`", "arguments (m, m/s, rad, s)", "path"),
-        ((f"`{kind}`", _arguments(args), doc) for kind, args, doc in path_declarations()),
-    )
-    body += [
-        "",
-        "## Disturbance terms",
-        "",
-        "`disturbance.terms` is a list of tables, each with a `kind` and its options; pairs "
-        "are `[right, left]` (a number means the same on both wheels), and the `noise` kind "
-        "is seeded by `sim.seed`. An item's option is set by index: "
-        "`--set disturbance.terms.0.amplitude=[5.0, 5.0]`.",
-        "",
-    ]
-    body += table(
-        ("`kind`", "options and defaults", "term"),
-        ((f"`{kind}`", _arguments(opts), doc) for kind, opts, doc in disturbance_declarations()),
-    )
-    body += [
-        "",
-        "## Limits",
-        "",
-        "Beyond each key's own check, a scenario is refused (one line naming the key, exit 2) "
-        "when the plant or the controller's nominal model is not a physical robot, or when it "
-        "asks for more than these bounds allow; a batch checks every planned run before the "
-        "first starts.",
-        "",
-    ]
-    body += table(("what", "limit", "why"), limit_declarations())
+    paths = ((f"`{kind}`", _arguments(args), doc) for kind, args, doc in path_declarations())
+    terms = ((f"`{kind}`", _arguments(o), doc) for kind, o, doc in disturbance_declarations())
+    tables: list[tuple[str, str, tuple[str, ...], Iterable[Iterable[str]]]] = [
+        ("Reference paths",
+         "`reference.kind` chooses the path; the other keys of `[reference]` are the arguments "
+         "of that path (`reference.phi0` is common to all):",
+         ("`reference.kind`", "arguments (m, m/s, rad, s)", "path"), paths),
+        ("Disturbance terms",
+         "`disturbance.terms` is a list of tables, each with a `kind` and its options; pairs "
+         "are `[right, left]` (a number means the same on both wheels), and the `noise` kind "
+         "is seeded by `sim.seed`. An item's option is set by index: "
+         "`--set disturbance.terms.0.amplitude=[5.0, 5.0]`.",
+         ("`kind`", "options and defaults", "term"), terms),
+        ("Limits",
+         "Beyond each key's own check, a scenario is refused (one line naming the key, exit 2) "
+         "when the plant or the controller's nominal model is not a physical robot, or when it "
+         "asks for more than these bounds allow; a batch checks every planned run before the "
+         "first starts.",
+         ("what", "limit", "why"), limit_declarations()),
+    ]  # fmt: skip
+    for title, prose, header, rows_ in tables:
+        body += section(title, prose, header, rows_)
     intro = (
         "Every key a scenario file may set, with its default. A file states only what differs "
         "from these; `--set KEY=VALUE` sets any of them on top of the file (a dotted key and a "

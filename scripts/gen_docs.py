@@ -224,7 +224,8 @@ def keys_page() -> str:
         "scenario with every key resolved. A value outside its range or of the wrong type is "
         'refused before anything runs, naming the key. "checked" is the range the schema '
         "enforces for a number; the other checks (choices, lengths, tables) are stated in the "
-        "meaning. Units are SI; wheel pairs are `[right, left]`, velocity pairs `[u, w]`."
+        "meaning, and the bounds beyond them are under [Limits](#limits). Units are SI; wheel "
+        "pairs are `[right, left]`, velocity pairs `[u, w]`."
     )
     return page("Scenario keys", intro, body)
 

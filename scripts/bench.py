@@ -1,16 +1,43 @@
 """Measure the cost of every layer of the testbed against bare MuJoCo, in one process.
 
     python scripts/bench.py [--reps 5] [--duration 20] [--json bench.json] [--quick]
-    python scripts/performance_page.py bench.json     # docs/performance.md from the JSON
 
-Prints a table of rows, (a) a bare ``mj_step`` loop on models/scene.xml up to (g) the log
-of a 60 s run, and the targets each is held to; with ``--json``, writes the same rows
-(``label``, ``value``, ``ratio``, ``measures``: what the row measures), the targets
-(``target``, ``measured``, ``met``), the machine and the settings, from which
-``scripts/performance_page.py`` renders docs/performance.md. Every time is the median of
-``--reps`` repetitions, per physics step (here one control step = one physics step);
-ratios are against (a), measured in the same run, or against native ``mujoco.rollout``
-for the batch rows. Nothing here asserts a time: this script reports.
+Prints a table and (with --json) a JSON file of:
+
+  (a) a bare ``mj_step`` loop on models/scene.xml with constant controls;
+  (a2) the same loop compiled with numba, calling MuJoCo's C ``mj_step`` directly (what the
+      compiled step loop pays for the physics; the difference to (a) is the Python binding);
+  (b) the paper-disturbance closed loop on MuJoCo, no logging (the runner's default,
+      compiled step loop), and (b0) the same on the plain Python step loop; (b1) (b) with
+      ``mj_step`` replaced by a C function that does nothing, in a fresh process: what the
+      step loop itself costs (controller, sensor, row, checks, metrics, chunking);
+  (c) the same with the full MCAP log (until the log is closed and indexed), and (c0) on
+      the plain loop; (c') its steady-state cost per step, from runs of ``--duration`` and
+      three times that (the writer process's start and the log's close cancel); (c60) the
+      whole-run figure of (c) for a 60 s run (the paper's duration); (c1) as (c') with the
+      log written in the simulating process (no writer process); (c60f) the same
+      in a fresh process, as ``wmr run`` does it (there the writer process starts while the
+      model and the reference are built; in one process, later runs find the reference
+      built and wait for the writer);
+  (d) the same on the analytic plant;
+  (e) a whole ``wmr batch`` command in a fresh process (start-up, planning, runs, CSV,
+      summary and heat maps included) of ``--batch-runs`` runs (a grid of ``robot.m_c`` x
+      ``robot.I_c`` on ``paper-uncertain``, MuJoCo, 20 s each) on one worker per core:
+      robot-steps per second of wall time, against native ``mujoco.rollout`` open-loop
+      throughput on the same model (the batch's MJCF) with as many threads; and the sum
+      of the runs' own step-loop times over the workers, what the command would reach if
+      nothing but its step loops cost time;
+  (e2) the wall time of a whole ``wmr batch`` command of 2 runs of 0.1 s (what a small
+      sweep costs beyond its runs);
+  (f) peak memory of a 60 s run against a 600 s run (simulated time), logging on;
+  (g) the log of the 60 s run: its size (MB per simulated second) and the time of
+      ``recording.load`` reading it back; and two lossless floors of its size, from its
+      own rows (:func:`log_floors`).
+
+and the ratios (b)/(a), (c)/(a), (e)/native. Every time is the median of ``--reps``
+repetitions. Times are per physics step (here one control step = one physics step).
+Nothing here asserts a time: this script reports; the targets of issues 11 and 12 are compared
+in its last lines.
 """
 
 from __future__ import annotations
@@ -396,62 +423,34 @@ def bench_batch(reps: int, runs: int, workers: int) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def row(label: str, value: str, ratio: str, measures: str) -> dict[str, str]:
-    """One row of the table: its label, value, ratio and what it measures."""
-    return {"label": label, "value": value, "ratio": ratio, "measures": measures}
-
-
-def target(text: str, measured: str, met: bool) -> dict[str, Any]:
-    """One target a row is held to: what it asks, what was measured, whether it holds."""
-    return {"target": text, "measured": measured, "met": met}
-
-
-def print_rows(rows: list[dict[str, str]], targets: list[dict[str, Any]]) -> None:
-    for r in rows:
-        print(f"{r['label']:<52} {r['value']:>24}   {r['ratio']}")
-    if targets:
-        print("targets:")
-    for t in targets:
-        print(f"  {t['target']}: {t['measured']} {'met' if t['met'] else 'NOT met'}")
-
-
-def batch_rows(r: dict[str, Any]) -> list[dict[str, str]]:
+def print_batch(r: dict[str, Any]) -> None:
     cores, runs = r["workers"], r["runs"]
-    return [
-        row(f"(e) whole `wmr batch`, {runs} runs x 20 s, {cores} workers",
-            f"{r['e_whole_batch_steps_per_s']:.0f} robot-steps/s", f"x{r['e/native']:.2f} native",
-            "a whole `wmr batch` command in a fresh process (start-up, planning, runs, CSV, "
-            "summary and heat maps included): a grid of `robot.m_c` x `robot.I_c` on "
-            "`paper-uncertain`, MuJoCo, one worker per core; robot-steps per second of wall "
-            "time"),
-        row("(e) its wall time", f"{r['e_whole_batch_wall_s']:.2f} s", "",
-            f"the same command's wall time; its own summary line gives the runs alone "
-            f"{r['e_runs_only_s']:.2f} s"),
-        row("(e) its runs' own step loops, over the workers", f"{r['e_step_loops_s']:.2f} s",
-            f"x{r['e_step_loops/native']:.2f} native",
-            "the sum of the runs' own step-loop times (`wall_time_s` of `results.csv`) over "
-            "the workers: what the command would reach if nothing but its step loops cost time"),
-        row(f"native rollout, {cores} threads, same model",
-            f"{r['native_rollout_steps_per_s']:.0f} robot-steps/s", "x1.00 native",
-            "open-loop `mujoco.rollout` on the batch's MJCF with as many threads as workers"),
-        row("(e2) whole `wmr batch`, 2 runs x 0.1 s", f"{r['e2_small_batch_wall_s']:.2f} s", "",
-            "the wall time of a whole `wmr batch` command of 2 runs of 0.1 s: what a small "
-            "sweep costs beyond its runs"),
+    rows = [
+        (f"(e) whole `wmr batch`, {runs} runs x 20 s, {cores} workers",
+         f"{r['e_whole_batch_steps_per_s']:8.0f} steps/s", f"x{r['e/native']:.2f}"),
+        (f"    its wall time (runs alone: {r['e_runs_only_s']:.1f} s)",
+         f"{r['e_whole_batch_wall_s']:8.2f} s", ""),
+        ("    its runs' own step loops, spread over the workers",
+         f"{r['e_step_loops_s']:8.2f} s", f"x{r['e_step_loops/native']:.2f}"),
+        (f"    native rollout, {cores} threads, same model",
+         f"{r['native_rollout_steps_per_s']:8.0f} steps/s", "x1.00"),
+        ("(e2) whole `wmr batch`, 2 runs x 0.1 s", f"{r['e2_small_batch_wall_s']:8.2f} s", ""),
     ]  # fmt: skip
+    for label, value, ratio in rows:
+        print(f"{label:<52} {value:>18}   {ratio}")
 
 
-def batch_targets(r: dict[str, Any]) -> list[dict[str, Any]]:
+def batch_targets(r: dict[str, Any]) -> str:
     e, e2 = r["e/native"], r["e2_small_batch_wall_s"]
     # What 0.6 x native leaves for everything but the step loops; a whole batch of two
     # 0.1 s runs (e2) is that everything (start-up, plan, store, figures) nearly alone.
     budget = r["steps"] / (0.6 * r["native_rollout_steps_per_s"]) - r["e_step_loops_s"]
-    return [
-        target("a whole batch at least 0.6 x native rollout, (e)",
-               f"{e:.2f} x (its runs' step loops alone {r['e_step_loops/native']:.2f} x: 0.6 x "
-               f"leaves {budget:.2f} s for the rest of the command, where (e2) takes "
-               f"{e2:.2f} s)", e >= 0.6),
-        target("a whole batch of 2 x 0.1 s under 1.5 s, (e2)", f"{e2:.2f} s", e2 < 1.5),
-    ]  # fmt: skip
+    return (
+        f"  whole batch >= 0.6 x native rollout: (e) {e:.2f} {'met' if e >= 0.6 else 'NOT met'} "
+        f"(its runs' step loops alone {r['e_step_loops/native']:.2f}: 0.6 x leaves "
+        f"{budget:.2f} s for the rest of the command, where (e2) takes {e2:.2f} s); "
+        f"small batch < 1.5 s: (e2) {e2:.2f} s {'met' if e2 < 1.5 else 'NOT met'}"
+    )
 
 
 def main() -> None:
@@ -469,23 +468,19 @@ def main() -> None:
         args.batch_runs = min(args.batch_runs, 8)
     cores = os.cpu_count() or 1
     n = round(duration * 1000)
-    machine = {
-        "cpu": platform.processor() or platform.machine(), "cores": cores,
-        "python": platform.python_version(), "mujoco": mujoco.__version__,
-        "numpy": np.__version__, "load_average": os.getloadavg()}  # fmt: skip
-    settings = {"reps": reps, "duration_s": duration, "batch_runs": args.batch_runs}
     if args.batch_only:
         batch = bench_batch(max(1, reps // 2), args.batch_runs, cores)
         print(f"machine: {cores} cores; load average {os.getloadavg()[0]:.2f}")
-        rows, targets = batch_rows(batch), batch_targets(batch)
-        print_rows(rows, targets)
+        print_batch(batch)
+        print(batch_targets(batch))
         if args.json:
-            out = {"machine": machine, "settings": settings, "rows": rows, "targets": targets,
-                   "batch": batch}  # fmt: skip
-            args.json.write_text(json.dumps(out, indent=2) + "\n")
+            args.json.write_text(json.dumps({"batch": batch}, indent=2) + "\n")
         return
 
-    res: dict[str, Any] = {"machine": machine, "settings": settings}
+    res: dict[str, Any] = {"machine": {
+        "cpu": platform.processor() or platform.machine(), "cores": cores,
+        "python": platform.python_version(), "mujoco": mujoco.__version__,
+        "numpy": np.__version__, "load_average": os.getloadavg()}}  # fmt: skip
     a, a_all = median_of(reps, lambda: bare_mj_step(n))
     a2, a2_all = median_of(reps, lambda: bare_mj_step_compiled(n))
     b, b_all = median_of(reps, lambda: closed_loop(duration, plant="mujoco", log=False))
@@ -538,85 +533,62 @@ def main() -> None:
         res["memory"] = {"run_60s": short, "run_600s": long,
                          "kept_arrays_growth_mib": kept}  # fmt: skip
 
-    us = f"{duration:g} s of `paper-disturbance` at 1 ms"
+    print(f"machine: {cores} cores, {res['machine']['cpu']}, Python {platform.python_version()}, "
+          f"MuJoCo {mujoco.__version__}; load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(f"median of {reps} repetitions, {duration:g} s simulated at 1 ms\n")
     rows = [
-        row("(a) bare mj_step loop", f"{a * 1e6:.2f} us/step", "x1.00",
-            "a Python loop of `mj_step` on models/scene.xml with constant controls"),
-        row("(a2) bare mj_step loop, compiled", f"{a2 * 1e6:.2f} us/step", f"x{a2 / a:.2f}",
-            "the loop of (a) compiled with numba, calling MuJoCo's C `mj_step` directly: what "
-            "the compiled step loop pays for the physics (the difference to (a) is the Python "
-            "binding)"),
-        row("(b) closed loop, MuJoCo", f"{b * 1e6:.2f} us/step", f"x{b / a:.2f}",
-            f"the closed loop on MuJoCo, no log, on the compiled step loop: {us}"),
-        row("(b1) the same, mj_step a no-op", f"{b1 * 1e6:.2f} us/step", f"x{b1 / a:.2f}",
-            "(b) in a fresh process with `mj_step` replaced by a C function that does nothing: "
-            "the step loop's own work (controller, sensor model, row, checks, metrics, "
-            "chunking)"),
-        row("(c) closed loop, MuJoCo, full MCAP log", f"{c * 1e6:.2f} us/step", f"x{c / a:.2f}",
-            "(b) with the full MCAP log, a whole run until the log is closed and indexed "
-            "(set-up excluded), in a process that has run before"),
-        row("(c') the same, steady state (marginal)", f"{cm * 1e6:.2f} us/step",
-            f"x{cm / a:.2f}",
-            "(c) in steady state: whole runs of the duration and three times it, differenced "
-            "over the extra steps (the writer's start and the log's close cancel)"),
-        row("(c1) the same, log written in process", f"{c1 * 1e6:.2f} us/step",
-            f"x{c1 / a:.2f}",
-            "(c') with the log written in the simulating process (no writer process)"),
-        row("(c60) the same, whole 60 s run", f"{c60 * 1e6:.2f} us/step", f"x{c60 / a:.2f}",
-            "(c) for a whole 60 s run (the paper's duration), in a process that has run before"),
-        row("(c60f) whole 60 s run, fresh process", f"{c60f * 1e6:.2f} us/step",
-            f"x{c60f / a:.2f}",
-            "a whole logged 60 s run in a fresh process as `wmr run` does it (the writer "
-            "process starts while the scenario, model and reference are built)"),
-        row("(b0) closed loop, plain Python loop", f"{b0 * 1e6:.2f} us/step", f"x{b0 / a:.2f}",
-            "(b) on the step loop interpreted: a Python plugin controller's path"),
-        row("(c0) the same with the full log", f"{c0 * 1e6:.2f} us/step", f"x{c0 / a:.2f}",
-            "(c) on the step loop interpreted"),
-        row("(d) closed loop, analytic plant", f"{d * 1e6:.2f} us/step", f"x{d / a:.2f}",
-            "the closed loop on the analytic plant (RK4 on eq. 2), no log, compiled"),
-        row("(g) log of the 60 s run", f"{g['mb']:.1f} MB", "",
-            f"the size of a 60 s run's `run.mcap`: {g['mb_per_sim_s']:.3f} MB per simulated "
-            "second"),
-        row("(g) `recording.load` of it", f"{g['load_s']:.2f} s", "",
-            "the time to read that log back as arrays (warm file cache)"),
-        row("(g) lossless floor, a message a step", f"{g['per_step_mb']:.1f} MB", "",
-            f"that log's rows, only the {g['columns_varying']} of {g['columns']} columns that "
-            "are neither constant nor a copy of another, one message a step, zstd level 19; "
-            "framing, index and scene not counted"),
-        row("(g) lossless floor, column by column", f"{g['columnar_mb']:.1f} MB", "",
-            "the same columns each stored alone as the XOR of consecutive values in byte "
-            "planes (a layout no Foxglove decoder reads), zstd level 19"),
-        *batch_rows(batch),
-    ]  # fmt: skip
+        ("(a) bare mj_step loop", f"{a * 1e6:8.2f} us/step", "1.00"),
+        ("(a2) bare mj_step loop, compiled", f"{a2 * 1e6:8.2f} us/step", f"{a2 / a:.2f}"),
+        ("(b) closed loop, MuJoCo", f"{b * 1e6:8.2f} us/step", f"{b / a:.2f}"),
+        ("(b1) the same, mj_step a no-op", f"{b1 * 1e6:8.2f} us/step", f"{b1 / a:.2f}"),
+        ("(c) closed loop, MuJoCo, full MCAP log", f"{c * 1e6:8.2f} us/step", f"{c / a:.2f}"),
+        ("(c') the same, steady state (marginal)", f"{cm * 1e6:8.2f} us/step", f"{cm / a:.2f}"),
+        ("(c1) the same, log written in process", f"{c1 * 1e6:8.2f} us/step", f"{c1 / a:.2f}"),
+        ("(c60) the same, whole 60 s run", f"{c60 * 1e6:8.2f} us/step", f"{c60 / a:.2f}"),
+        ("(c60f) whole 60 s run, fresh process", f"{c60f * 1e6:8.2f} us/step", f"{c60f / a:.2f}"),
+        ("(b0) closed loop, plain Python loop", f"{b0 * 1e6:8.2f} us/step", f"{b0 / a:.2f}"),
+        ("(c0) the same with the full log", f"{c0 * 1e6:8.2f} us/step", f"{c0 / a:.2f}"),
+        ("(d) closed loop, analytic plant", f"{d * 1e6:8.2f} us/step", f"{d / a:.2f}"),
+    ]
+    for label, value, ratio in rows:
+        print(f"{label:<42} {value:>18}   x{ratio}")
+    print(
+        f"(g) log of the 60 s run: {g['mb']:.1f} MB ({g['mb_per_sim_s']:.3f} MB per simulated "
+        f"second); recording.load {g['load_s']:.2f} s (median of {reps})\n"
+        f"    lossless floors of its {g['columns_varying']} varying, distinct columns (of "
+        f"{g['columns']}): a message a step {g['per_step_mb']:.1f} MB, column by column "
+        f"{g['columnar_mb']:.1f} MB (zstd 19; no framing, index or scene)"
+    )
+    print_batch(batch)
     if "memory" in res:
         m = res["memory"]
         s60, s600 = m["run_60s"], m["run_600s"]
-        rows.append(row("(f) peak memory, logged run of 60 s / 600 s",
-                        f"{s60['run_mib']:.0f} / {s600['run_mib']:.0f} MiB", "",
-                        f"peak resident memory of a logged run in a fresh process (its writer "
-                        f"process: {s60['writer_mib']:.0f} / {s600['writer_mib']:.0f} MiB); "
-                        f"the kept result arrays grow by {m['kept_arrays_growth_mib']:.0f} MiB "
-                        "between the two"))  # fmt: skip
-    targets = [
-        target("the logged closed loop at most 2.5 x bare MuJoCo per physics step, steady "
-               "state (c')", f"{cm / a:.2f} x", cm / a <= 2.5),
-        target("the same for a whole 60 s run in a fresh process (c60f)", f"{c60f / a:.2f} x",
-               c60f / a <= 2.5),
-        target("the logged closed loop at most 1.5 x bare MuJoCo, (c') and (c60f)",
-               f"{cm / a:.2f} x and {c60f / a:.2f} x (without a log, (b), {b / a:.2f} x; the "
-               f"loop's own work, (b1), {b1 / a:.2f} x)", max(cm, c60f) / a <= 1.5),
-        target("the 60 s log at most 12 MB, (g)",
-               f"{g['mb']:.1f} MB (lossless floors {g['per_step_mb']:.1f} MB a message a step, "
-               f"{g['columnar_mb']:.1f} MB column by column)", g["mb"] <= 12),
-        target("`recording.load` of the 60 s log under 1 s, (g)", f"{g['load_s']:.2f} s",
-               g["load_s"] < 1),
-        *batch_targets(batch),
-    ]  # fmt: skip
-    res["rows"], res["targets"] = rows, targets
-    print(f"machine: {cores} cores, {machine['cpu']}, Python {machine['python']}, "
-          f"MuJoCo {machine['mujoco']}; load average {os.getloadavg()[0]:.2f}")  # fmt: skip
-    print(f"median of {reps} repetitions, {duration:g} s simulated at 1 ms\n")
-    print_rows(rows, targets)
+        print(f"(f) peak RSS, 60 s run: {s60['run_mib']:.0f} MiB (writer "
+              f"{s60['writer_mib']:.0f} MiB); 600 s run: {s600['run_mib']:.0f} MiB (writer "
+              f"{s600['writer_mib']:.0f} MiB); kept result arrays grow by "
+              f"{m['kept_arrays_growth_mib']:.0f} MiB")  # fmt: skip
+    print(f"\nagainst the compiled bare loop (a2): (b) x{b / a2:.2f}, (c) x{c / a2:.2f}")
+    print("targets (issue 11; first set by issue 7):")
+    print(
+        f"  logged closed loop <= 2.5 x bare per physics step: steady state (c')/(a) "
+        f"{cm / a:.2f} {'met' if cm / a <= 2.5 else 'NOT met'}; whole 60 s run in a fresh "
+        f"process (c60f)/(a) {c60f / a:.2f} {'met' if c60f / a <= 2.5 else 'NOT met'}; "
+        f"whole runs in one process (c60)/(a) {c60 / a:.2f}, (c)/(a) {c / a:.2f} "
+        "(each includes the log writer's start, which runner.run waits for beyond the "
+        "model build: ~0.4 s here)"
+    )
+    print("targets (issue 12):")
+    print(
+        f"  logged closed loop <= 1.5 x bare: (c')/(a) {cm / a:.2f}, (c60f)/(a) {c60f / a:.2f} "
+        f"(writer process), (c1)/(a) {c1 / a:.2f} (in process) "
+        f"{'met' if max(cm, c60f) / a <= 1.5 else 'NOT met'} (the unlogged loop (b)/(a) "
+        f"{b / a:.2f}, of which the loop's own work (b1)/(a) {b1 / a:.2f}); 60 s log <= 12 MB: "
+        f"{g['mb']:.1f} MB {'met' if g['mb'] <= 12 else 'NOT met'} (lossless floors "
+        f"{g['per_step_mb']:.1f} MB a message a step, {g['columnar_mb']:.1f} MB column by "
+        f"column); recording.load < 1 s: {g['load_s']:.2f} s "
+        f"{'met' if g['load_s'] < 1 else 'NOT met'}"
+    )
+    print(batch_targets(batch))
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")
         print(f"wrote {args.json}")

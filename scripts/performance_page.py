@@ -4,11 +4,12 @@
     python scripts/performance_page.py docs/bench.json              # writes docs/performance.md
     python scripts/performance_page.py docs/bench.json --out PAGE   # writes PAGE instead
 
-The page holds what the JSON holds and nothing else: the machine as the bench saw it, its
-settings, every row (its label, value, ratio and what it measures) and every target with
-what was measured and whether it holds. Rows and targets are rendered in the JSON's order
-with the JSON's own labels, so a row the bench adds appears here without an edit.
-``tests/unit/test_docs_pages.py`` renders the committed JSON and requires the committed page.
+The page holds what the JSON holds and nothing else: the machine as the bench saw it, every
+row (its id, its label, which says what it measures, its value, unit and ratio) and every
+target (its statement, the measured value, the bound, whether it is met, a note). Rows and
+targets are rendered in the JSON's order with the JSON's own labels, so a row the bench
+adds appears here without an edit. ``tests/unit/test_docs_pages.py`` renders the committed
+JSON and requires the committed page.
 """
 
 from __future__ import annotations
@@ -33,14 +34,22 @@ python scripts/bench.py --json docs/bench.json && python scripts/performance_pag
 ```
 
 Wall-clock figures depend on the machine and on what else runs on it; the ratios are against
-rows measured in the same run, so they travel better than the times. The step loop, the
-log's writer process and why they cost what they do are described in
-[architecture.md](architecture.md#the-step-loop).
+rows measured in the same run, so they travel better than the times. How each row is
+measured is the docstring of `scripts/bench.py`; the step loop, the log's writer process and
+why they cost what they do are described in [architecture.md](architecture.md#the-step-loop).
 """
 
 
 def cell(text: Any) -> str:
+    """Text safe inside a Markdown table cell (an escaped pipe holds inside code spans too)."""
     return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def number(v: float | None) -> str:
+    """A measured value as the page shows it: three significant digits, thousands grouped."""
+    if v is None:
+        return ""
+    return f"{v:,.0f}" if abs(v) >= 1000 else f"{v:.3g}"
 
 
 def machine_line(bench: dict[str, Any]) -> str:
@@ -55,13 +64,19 @@ def machine_line(bench: dict[str, Any]) -> str:
     load = m.get("load_average")
     if load:
         line += f" Load average at the start: {float(load[0]):.2f}."
-    s = bench.get("settings", {})
-    if s:
-        line += (
-            f" Medians of {s['reps']} repetitions; the closed-loop rows run "
-            f"{s['duration_s']:g} s of simulated time, the batch rows {s['batch_runs']} runs."
-        )
     return line
+
+
+def row_line(r: dict[str, Any]) -> str:
+    ratio = "" if r.get("ratio") is None else f"x{r['ratio']:.2f}"
+    value = f"{number(r['value'])} {r.get('unit', '')}".strip()
+    return f"| ({cell(r['id'])}) | {cell(r['label'].strip())} | {cell(value)} | {ratio} |"
+
+
+def target_line(t: dict[str, Any]) -> str:
+    measured = number(t["value"]) + (f" ({t['note']})" if t.get("note") else "")
+    met = "yes" if t["met"] else "**no**"
+    return f"| {cell(t['statement'])} | {cell(measured)} | {number(t['bound'])} | {met} |"
 
 
 def render(bench: dict[str, Any]) -> str:
@@ -71,19 +86,14 @@ def render(bench: dict[str, Any]) -> str:
         raise SystemExit("performance_page: the JSON holds no rows (written by scripts/bench.py)")
     out = ["# Performance", "", f"<!-- Rendered from docs/bench.json by {SCRIPT}. -->", "",
            INTRO, machine_line(bench), ""]  # fmt: skip
-    out += ["| row | value | ratio |", "|---|---|---|"]
-    out += [f"| {cell(r['label'])} | {cell(r['value'])} | {cell(r.get('ratio', ''))} |"
-            for r in rows]  # fmt: skip
-    out += ["", "Ratios are against (a), the bare `mj_step` loop, except where the row says "
-            "`native`: against open-loop `mujoco.rollout` on as many threads."]  # fmt: skip
+    out += ["| row | what it measures | value | ratio |", "|---|---|---|---|"]
+    out += [row_line(r) for r in rows]
+    out += ["", "Ratios are against (a), the bare `mj_step` loop, for the rows per step, against "
+            "native `mujoco.rollout` on as many threads for the populations and batches, and "
+            "against the built-in controller for the plugin's row."]  # fmt: skip
     if targets:
-        out += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|"]
-        out += [
-            f"| {cell(t['target'])} | {cell(t['measured'])} | {'yes' if t['met'] else '**no**'} |"
-            for t in targets
-        ]
-    out += ["", "## What each row measures", ""]
-    out += [f"- **{r['label']}**: {r['measures']}." for r in rows if r.get("measures")]
+        out += ["", "## Targets", "", "| target | measured | bound | met |", "|---|---|---|---|"]
+        out += [target_line(t) for t in targets]
     return "\n".join(out) + "\n"
 
 

@@ -162,24 +162,24 @@ def test_the_performance_page_is_rendered_from_the_committed_json(tmp_path: Path
 
 def test_the_performance_page_shows_whatever_rows_the_json_holds():
     """Rows and targets come from the JSON with their own labels: one the bench adds is on
-    the page, with what it measures, without an edit of the renderer."""
+    the page without an edit of the renderer, and every committed row is there."""
     bench = json.loads((DOCS / "bench.json").read_text("utf-8"))
     bench["rows"].append(
         {
-            "label": "(p) a population of 64 runs",
-            "value": "1.5 us/step",
-            "ratio": "x0.25",
-            "measures": "64 runs stepped together",
+            "id": "q",
+            "label": "a row the bench adds",
+            "value": 1234.5,
+            "unit": "steps/s",
+            "ratio": 0.25,
         }
     )
-    bench["targets"].append({"target": "a population at most 0.3 x", "measured": "0.25 x",
-                             "met": True})  # fmt: skip
+    bench["targets"].append({"statement": "the new row >= 0.3 x", "value": 0.25, "bound": 0.3,
+                             "at_most": False, "met": False, "note": ""})  # fmt: skip
     text = performance_page.render(bench)
-    assert "| (p) a population of 64 runs | 1.5 us/step | x0.25 |" in text
-    assert "- **(p) a population of 64 runs**: 64 runs stepped together." in text
-    assert "| a population at most 0.3 x | 0.25 x | yes |" in text
-    for row in bench["rows"][:-1]:
-        assert f"| {performance_page.cell(row['label'])} |" in text, row["label"]
+    assert "| (q) | a row the bench adds | 1,234 steps/s | x0.25 |" in text
+    assert "| the new row >= 0.3 x | 0.25 | 0.3 | **no** |" in text
+    for row in bench["rows"]:
+        assert f"| ({performance_page.cell(row['id'])}) |" in text, row["id"]
 
 
 def test_the_metric_meanings_are_the_keys_a_run_writes():

@@ -10,6 +10,7 @@ the same folder is refused naming the holder. :func:`write_json` never leaves ha
 
 from __future__ import annotations
 
+import codecs
 import contextlib
 import errno
 import fcntl
@@ -17,6 +18,7 @@ import json
 import math
 import os
 import shutil
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -32,7 +34,8 @@ class OutputError(Exception):
     """An output that cannot be written: the message names the path and why (exit code 2)."""
 
 
-def _why(exc: OSError) -> str:
+def why(exc: OSError) -> str:
+    """What an OSError means for a file the user named, in words."""
     if exc.errno == errno.ENAMETOOLONG:
         return "a file name is too long (at most 255 bytes per name)"
     if exc.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -54,8 +57,28 @@ def _probe(folder: Path, label: str) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             probe.unlink()
-        raise OutputError(f"{label}: cannot write there: {_why(exc)}") from None
+        raise OutputError(f"{label}: cannot write there: {why(exc)}") from None
     probe.unlink()
+
+
+def special_kind(path: str | os.PathLike[str]) -> str | None:
+    """What ``path`` is when it is neither a regular file nor a folder (``a FIFO (named
+    pipe)``, ``a character device``...), following links; ``None`` otherwise (missing too).
+    Such a file is never opened: a FIFO blocks its opener until someone writes or reads
+    the other end, a device can stream for ever."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    for test, what in (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return what
+    return None
 
 
 def prepare_dir(
@@ -70,12 +93,13 @@ def prepare_dir(
     label = label or f"{what} {folder}"
     try:
         if folder.exists() and not folder.is_dir():
-            raise OutputError(f"{label}: is a file, not a folder")
+            kind = special_kind(folder) or "a file"
+            raise OutputError(f"{label}: is {kind}, not a folder")
         folder.mkdir(parents=True, exist_ok=True)
     except FileExistsError:  # a parent is a file
         raise OutputError(f"{label}: a parent of the folder is a file") from None
     except OSError as exc:
-        raise OutputError(f"{label}: cannot create the folder: {_why(exc)}") from None
+        raise OutputError(f"{label}: cannot create the folder: {why(exc)}") from None
     _probe(folder, label)
     return folder
 
@@ -90,12 +114,14 @@ def prepare_file(path: str | os.PathLike[str], *, what: str = "-o") -> Path:
     file = Path(path)
     try:
         if len(os.fsencode(file.name)) > 255:
-            raise OutputError(f"{what} {file}: {_why(OSError(errno.ENAMETOOLONG, ''))}")
+            raise OutputError(f"{what} {file}: {why(OSError(errno.ENAMETOOLONG, ''))}")
         if file.is_dir():
             raise OutputError(f"{what} {file}: is a folder; give a file name")
+        if (kind := special_kind(file)) is not None:
+            raise OutputError(f"{what} {file}: is {kind}, not a regular file; give a file name")
         exists = file.exists()
     except OSError as exc:
-        raise OutputError(f"{what} {file}: {_why(exc)}") from None
+        raise OutputError(f"{what} {file}: {why(exc)}") from None
     prepare_dir(file.parent, label=f"{what} {file} (in {file.parent}/)")
     if exists and not os.access(file, os.W_OK):
         raise OutputError(f"{what} {file}: the existing file is not writable")
@@ -108,15 +134,74 @@ def write_json(path: Path, data: Any) -> None:
     Raises:
         OutputError: the file cannot be written (the previous file, if any, is kept).
     """
+    write_text(path, json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n")
+
+
+def _bytes_shown(exc: UnicodeError) -> tuple[str, int]:
+    """The error handler ``wmr-bytes``: a byte of a file name that is not UTF-8 (Python's
+    ``surrogateescape``) written as ``\\xNN``, any other unencodable character escaped."""
+    if not isinstance(exc, UnicodeEncodeError):
+        raise exc
+    bad = exc.object[exc.start : exc.end]
+    shown = "".join(
+        f"\\x{ord(c) - 0xDC00:02x}" if "\udc80" <= c <= "\udcff" else f"\\u{ord(c):04x}"
+        for c in bad
+    )
+    return shown, exc.end
+
+
+codecs.register_error("wmr-bytes", _bytes_shown)
+
+
+@contextlib.contextmanager
+def text_file(path: Path, *, newline: str | None = None) -> Iterator[Any]:
+    """A UTF-8 text file to write ``path`` with, made under a dot-name and renamed into
+    place when the block ends well (removed otherwise): a crash, a Ctrl-C or a full disk
+    never leaves half a file. A file name of any bytes in the text (a report names its
+    folder) is written as ``\\xNN``.
+
+    Raises:
+        OutputError: the file cannot be written (the previous file, if any, is kept).
+    """
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    text = json.dumps(_nan_to_none(data), indent=2, allow_nan=False) + "\n"
     try:
-        tmp.write_text(text, "utf-8")
+        with tmp.open("w", encoding="utf-8", errors="wmr-bytes", newline=newline) as f:
+            yield f
+        tmp.replace(path)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {why(exc)}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a text file atomically (:func:`text_file`); ``path``."""
+    with text_file(path) as f:
+        f.write(text)
+    return path
+
+
+def save_figure(fig: Any, path: Path, **options: Any) -> Path:
+    """``fig.savefig`` as a PNG made under a dot-name and renamed into place, so that a
+    full disk or a Ctrl-C never leaves half an image; ``path``.
+
+    Raises:
+        OutputError: the file cannot be written (the previous file, if any, is kept).
+    """
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        fig.savefig(tmp, format="png", **options)
         tmp.replace(path)
     except OSError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise OutputError(f"{path}: cannot write: {_why(exc)}") from None
+        raise OutputError(f"{path}: cannot write: {why(exc)}") from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return path
 
 
 @contextlib.contextmanager
@@ -133,6 +218,29 @@ def made_whole(path: Path) -> Iterator[Path]:
     finally:
         for leftover in (new, *(Path(f"{new}-{s}") for s in ("journal", "wal", "shm"))):
             leftover.unlink(missing_ok=True)
+
+
+def exists(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` exists; ``False`` for a name the system refuses (too long), which
+    the checks of :func:`prepare_dir` and :func:`prepare_file` then name."""
+    try:
+        return Path(path).exists()
+    except (OSError, ValueError):
+        return False
+
+
+@contextlib.contextmanager
+def removed_if_empty(folder: Path, created: bool) -> Iterator[None]:
+    """A block that writes into ``folder``: should it raise, a folder it ``created`` that
+    is still empty is removed again, so that a refused run leaves nothing behind."""
+    try:
+        yield
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):
+                if folder.is_dir() and not any(folder.iterdir()):
+                    folder.rmdir()
+        raise
 
 
 def _nan_to_none(x: Any) -> Any:
@@ -161,7 +269,7 @@ def default_out_dir(name: str, plant: str, root: str | Path = "runs") -> Path:
             i += 1
             continue
         except OSError as exc:
-            raise OutputError(f"{candidate}: cannot create the folder: {_why(exc)}") from None
+            raise OutputError(f"{candidate}: cannot create the folder: {why(exc)}") from None
         return candidate
 
 
@@ -190,7 +298,7 @@ def clear_run_outputs(folder: Path) -> list[Path]:
             else:
                 continue
         except OSError as exc:
-            raise OutputError(f"--force: cannot remove {p}: {_why(exc)}") from None
+            raise OutputError(f"--force: cannot remove {p}: {why(exc)}") from None
         removed.append(p)
     return removed
 

@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hostile_helpers import assert_one_line
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -39,17 +40,6 @@ def wmr(
     return subprocess.run(
         [*WMR, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, check=False
     )
-
-
-def assert_one_line(proc: subprocess.CompletedProcess[str], code: int, *needles: str) -> str:
-    """Exit ``code``, exactly one line on stderr holding every needle, no traceback."""
-    assert proc.returncode == code, proc.stderr[-3000:]
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr[-3000:]
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def messages(path: Path, topic: str = "/wmr/step") -> int:
@@ -177,30 +167,6 @@ def test_a_live_port_in_use_is_refused_before_the_run(tmp_path: Path):
 
 
 # ------------------------------------------------------------------ 3. outputs
-@pytest.fixture
-def tmpfs(tmp_path: Path) -> Iterator[object]:
-    """``mount(size, readonly=False) -> Path``: a real tmpfs, unmounted afterwards; the test is
-    skipped (with the reason) where this process may not mount."""
-    mounted: list[Path] = []
-
-    def mount(size: str, *, readonly: bool = False) -> Path:
-        point = tmp_path / f"mnt{len(mounted)}"
-        point.mkdir()
-        opts = f"size={size}" + (",ro" if readonly else "")
-        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(point)],
-                              capture_output=True, text=True, check=False)  # fmt: skip
-        if proc.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
-        mounted.append(point)
-        return point
-
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    yield mount
-    for point in mounted:
-        subprocess.run(["umount", "-l", str(point)], check=False)
-
-
 @pytest.mark.parametrize(
     ("args", "needles"),
     [

@@ -44,7 +44,11 @@ def print_summary(summary: dict[str, Any], file: Any = None) -> None:
     file = file or sys.stdout
     width = max(len(label) for _, label in SUMMARY_ROWS)
     status = (
-        "DIVERGED: " + str(summary.get("divergence_reason")) if summary.get("diverged") else "ok"
+        "FAILED: " + str(summary["plugin_failure"])
+        if summary.get("plugin_failure")
+        else "DIVERGED: " + str(summary.get("divergence_reason"))
+        if summary.get("diverged")
+        else "ok"
     )
     print(
         f"{'scenario':<{width}}  {summary.get('scenario')} ({summary.get('plant')}, "
@@ -61,10 +65,10 @@ def limits_of(args: argparse.Namespace) -> Any:
 
     gib = getattr(args, "max_memory", None)
     if gib is None:
-        return config.Limits()
+        return config.Limits(flag="--max-memory")
     if not (0 < gib < 1e9):  # NaN fails this too
         raise UserError(f"--max-memory {gib}: expected a size in GiB > 0")
-    return config.Limits(max_memory_bytes=int(gib * 1024**3))
+    return config.Limits(max_memory_bytes=int(gib * 1024**3), flag="--max-memory")
 
 
 def check_live_address(host: str, port: int) -> None:
@@ -135,20 +139,28 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
     from wmr_mujoco import config, outputs, runner
     from wmr_mujoco.analysis.figures import plot_run
 
-    sets = [*args.sets, "output.video=true"] if args.video else args.sets
+    sets = [
+        *args.sets,
+        *(["output.video=true"] if args.video else []),
+        # --plant is validated with the scenario (the analytic plant refuses what it cannot
+        # show)
+        *([f"sim.plant={args.plant}"] if args.plant else []),
+    ]
     scn = config.load(args.scenario, sets, limits=limits_of(args))
-    plant = args.plant or scn.plant
+    refuse_inert(scn)
+    plant = scn.plant
     _, _, text = config.read_table(args.scenario)
     if args.live:
         check_live_address(scn.output["live_host"], scn.output["live_port"])
     if scn.output["video"]:
         check_camera(scn)
+    created = not args.out or not outputs.exists(args.out)
     if args.out:
         lock = outputs.open_run_dir(args.out, force=args.force)
     else:
         lock = outputs.FolderLock(outputs.default_out_dir(scn.name, plant)).acquire()
     out = lock.folder
-    with lock:
+    with lock, outputs.removed_if_empty(out, created):
         if args.live:
             host, port = scn.output["live_host"], scn.output["live_port"]
             print(
@@ -183,10 +195,30 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
             raise
     print_summary(outcome.summary)
     print(f"outputs in {out}/")
+    if failure := outcome.summary.get("plugin_failure"):
+        print(f"wmr run: {failure}; the log and summary hold the steps before it", file=sys.stderr)
     if outcome.result.interrupted:
         print("interrupted: the log and summary hold the steps run so far", file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_FAILED if outcome.result.diverged else EXIT_OK
+
+
+def refuse_inert(scn: Any) -> None:
+    """Refuse a scenario, run as given, one of whose values cannot act in its run (a
+    payload released at or after the end): the validation lets it pass, for a scenario
+    shortened on purpose to look at its first seconds."""
+    from wmr_mujoco import config
+
+    if (why := config.after_the_end(scn.physics.payload, scn.sim.duration)) is not None:
+        raise UserError(why)
+
+
+def base_of(scenario: str | Path, sets: list[str], plant: str | None) -> Any:
+    """The base scenario of a batch or a study as its command loads it (``--set``,
+    ``--plant``), for the checks the command makes before it starts."""
+    from wmr_mujoco import config
+
+    return config.load(str(scenario), [*sets, *([f"sim.plant={plant}"] if plant else [])])
 
 
 def cmd_model(args: argparse.Namespace) -> int:
@@ -207,12 +239,14 @@ def cmd_model(args: argparse.Namespace) -> int:
     scn = config.from_table({}).with_overrides(sets)
     output = outputs.prepare_file(args.output)
     caster, wheel = scn.caster, scn.wheel
-    model_mod.write_model(output, scn.robot, caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    xml = model_mod.to_xml(scn.robot, caster=caster, wheel=wheel)  # type: ignore[arg-type]
+    import mujoco
+
+    mujoco.MjModel.from_xml_string(xml)  # it compiles: checked before anything is written
+    outputs.write_text(output, xml)  # whole or not at all
     p = scn.robot
     print(f"wrote {output} (caster={caster}, wheel={wheel})")
     rows = [("m = m_c + 2 m_w (kg)", p.m), ("I about P0 (kg m^2), eq. 2", p.I)]
-    import mujoco
-
     m = mujoco.MjModel.from_xml_path(str(output))
     total, yaw = model_mod.mass_properties(m)
     print(f"{'quantity':<30} {'eq. 2':>12} {'MuJoCo':>12}")
@@ -246,10 +280,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_layout(args: argparse.Namespace) -> int:
     from wmr_mujoco import outputs
-    from wmr_mujoco.recording import write_layout
+    from wmr_mujoco.recording import layout_text
 
     output = outputs.prepare_file(args.output)
-    write_layout(output, kind=args.kind)
+    if output.exists():
+        raise UserError(f"-o {output}: exists already; refusing to overwrite it")
+    outputs.write_text(output, layout_text(args.kind))  # whole or not at all
     print(f"wrote {output}")
     return EXIT_OK
 
@@ -259,10 +295,14 @@ def existing_log(path: str) -> Path:
 
     These are the checks that need no reader; the reader's own (``LogError``) follow.
     """
+    from wmr_mujoco import outputs
+
     p = Path(path)
     try:
         if not p.exists():
             raise UserError(f"{path}: file not found")
+        if (kind := outputs.special_kind(p)) is not None:
+            raise UserError(f"{path}: is {kind}, not a log file")
         if not p.is_file():
             raise UserError(f"{path}: not a file")
         with p.open("rb") as f:
@@ -279,12 +319,16 @@ def existing_log(path: str) -> Path:
 def readable_log(path: str) -> Path:
     """``path`` as a complete, readable log of this project, or :class:`UserError`.
 
-    Reads the whole file once with the independent ``mcap`` reader, chunk CRCs checked, so
-    that a file cut short, a flipped bit or another program's MCAP is refused in one line
-    before any figure or comparison is computed.
+    Reads the whole file once with the independent ``mcap`` reader, chunk CRCs checked and
+    chunks decompressed in bounded memory (:func:`~wmr_mujoco.recording.reader.chunk_bytes`),
+    so that a file cut short, a flipped bit, a chunk that would decompress to gigabytes or
+    another program's MCAP is refused in one line before any figure or comparison is
+    computed.
     """
     from mcap.reader import make_reader
 
+    from wmr_mujoco.recording import LogError
+    from wmr_mujoco.recording.reader import iter_messages
     from wmr_mujoco.signals import STEP
 
     p = existing_log(path)
@@ -305,9 +349,12 @@ def readable_log(path: str) -> Path:
                 )
             if "scenario" not in {m.name for m in reader.iter_metadata()}:
                 raise UserError(f"{path}: not a wmr-mujoco log (no scenario in its metadata)")
-            n = sum(1 for _ in reader.iter_messages(topics=[step]))
+            ids = {cid for cid, c in summary.channels.items() if c.topic == step}
+            n = sum(1 for _ in iter_messages(f, summary, ids))
     except UserError:
         raise
+    except LogError as exc:  # what the bounded reader found wrong with the file
+        raise UserError(f"{path}: {exc}") from None
     except Exception as exc:  # any failure to read untrusted bytes is the file's
         text = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
         raise UserError(f"{path}: unreadable log ({text}); {hint}") from None
@@ -337,7 +384,6 @@ def cmd_recover(args: argparse.Namespace) -> int:
         raise UserError(f"-o {output}: is the log being recovered; write to another file")
     n = recover(log, output)
     if n == 0:
-        output.unlink(missing_ok=True)
         raise UserError(f"{log}: no message could be recovered; nothing written to {output}")
     print(f"wrote {output}: {n} messages recovered from {log}")
     return EXIT_OK
@@ -351,6 +397,57 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = outputs.prepare_dir(args.out if args.out else log.parent / "compare")
     compare_log(log, out, echo=True)
     return EXIT_OK
+
+
+def folder_kind(folder: Path) -> str:
+    """What ``folder`` holds: ``missing``, ``empty``, ``tune`` (a study), ``batch``, ``stress``
+    (a stress run: a batch per effect), ``run`` (a run's log and summary) or ``other``."""
+    from wmr_mujoco.sweep.store import StoreError, inspect_store
+    from wmr_mujoco.sweep.stress import EFFECTS
+
+    if not folder.is_dir():
+        return "missing"
+    names = {p.name for p in folder.iterdir()}
+    if not names:
+        return "empty"
+    if "study.db" in names:
+        return "tune"
+    if "results.sqlite" in names:
+        try:
+            kind = inspect_store(folder / "results.sqlite")["definition"].get("kind")
+        except StoreError:
+            return "batch"  # the batch's own checks say what is wrong with it
+        return "tune" if kind == "tune" else "batch"
+    if names & {"STRESS.md", "stress.json"} or any(
+        (folder / n / "results.sqlite").is_file() for n in names & set(EFFECTS)
+    ):
+        return "stress"
+    if names & {"run.mcap", "summary.json"}:
+        return "run"
+    return "other"
+
+
+_KINDS = {
+    "tune": "a wmr tune study",
+    "batch": "a wmr batch",
+    "stress": "a wmr stress run",
+    "run": "a wmr run",
+    "other": "something else",
+}
+
+
+def check_resume(folder: Path, want: str, *, empty_ok: bool = False) -> None:
+    """``--resume --out folder`` of a ``want`` command: refused, naming what the folder
+    holds, unless it holds one (an empty or missing folder only with ``empty_ok``)."""
+    kind = folder_kind(folder)
+    if kind == want or (empty_ok and kind in ("missing", "empty")):
+        return
+    if kind in ("missing", "empty"):
+        return  # the command says what is missing
+    raise UserError(
+        f"--resume: {folder} holds {_KINDS[kind]}, not {_KINDS[want]}; use the folder of "
+        f"the {want} to complete, or a new --out without --resume"
+    )
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -370,6 +467,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def cmd_batch(args: argparse.Namespace) -> int:
     from wmr_mujoco.sweep import BatchOptions, run_batch
 
+    if args.resume and args.out:
+        check_resume(Path(args.out), "batch")
+    refuse_inert(base_of(args.scenario, args.sets, args.plant))
     options = BatchOptions(
         scenario=args.scenario,
         vary=args.vary,
@@ -442,11 +542,14 @@ def cmd_stress(args: argparse.Namespace) -> int:
         "resume": args.resume,
         "echo": True,
         **kwargs,
+        **({} if args.max_runs is None else {"max_runs": args.max_runs}),
     }
     # Bad options and scenarios are refused before a folder is made.
     stress.validate(stress.StressOptions(out=Path(args.out or "stress"), **common))
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the folder of the stress run to complete)")
+    if args.resume:
+        check_resume(Path(args.out), "stress", empty_ok=True)
     if args.out:
         folder = outputs.prepare_dir(args.out)
         if not args.resume and any(folder.iterdir()):
@@ -491,7 +594,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
         report=not args.no_report,
         echo=True,
         study=source if study else None,
+        **({} if args.max_runs is None else {"max_runs": args.max_runs}),
     )
+    if options.resume and options.out is not None:
+        check_resume(options.out, "tune")
+    refuse_inert(base_of(options.scenario, list(options.sets), options.plant))
     if options.out is None:  # a new folder of its own under tuning/
         code = run_tune(options).exit_code
     else:
@@ -504,7 +611,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from wmr_mujoco.analysis.report import reproduce
 
     with outputs.FolderLock(outputs.prepare_dir(args.out)) as lock:
-        reproduce(lock.folder, echo=True)
+        try:
+            reproduce(lock.folder, echo=True, resume=args.resume)
+        except KeyboardInterrupt:
+            print(
+                f"wmr reproduce: the finished runs are kept; complete it with: wmr reproduce "
+                f"--out {lock.folder} --resume",
+                file=sys.stderr,
+            )
+            raise
     return EXIT_OK
 
 
@@ -536,8 +651,14 @@ IMPORTS: dict[str, tuple[str, ...]] = {
         "wmr_mujoco.config",
         "wmr_mujoco.analysis.figures",
     ),
-    "batch": ("wmr_mujoco.sweep",),
-    "tune": ("wmr_mujoco.sweep.space", "wmr_mujoco.sweep.tune"),
+    # folder_kind (the --resume check) reads stores and knows the stress effects
+    "batch": ("wmr_mujoco.sweep", "wmr_mujoco.sweep.store", "wmr_mujoco.sweep.stress"),
+    "tune": (
+        "wmr_mujoco.sweep.space",
+        "wmr_mujoco.sweep.tune",
+        "wmr_mujoco.sweep.store",
+        "wmr_mujoco.sweep.stress",
+    ),
     "compare": ("wmr_mujoco.analysis.compare",),
     "identify": (
         "wmr_mujoco.analysis.identify",

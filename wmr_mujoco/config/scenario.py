@@ -48,11 +48,15 @@ from wmr_mujoco.config.schema import (
     vector,
 )
 from wmr_mujoco.control import (
+    BUILTIN_CONTROLLERS,
     ControllerSpec,
     KinematicGains,
+    PluginError,
     TorqueGains,
     available_controllers,
+    plugin_factory,
 )
+from wmr_mujoco.outputs import special_kind
 from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.motor import MotorParams
 from wmr_mujoco.sim import SensorOptions, SimOptions, whole_multiple
@@ -309,10 +313,24 @@ def from_table(
             dist_mod.make_disturbance(kind_t, **opts)
         except (ValueError, TypeError, ArithmeticError) as exc:
             raise ScenarioError(f"{where}: {exc}") from None
+        _check_can_act(where, kind_t, opts, table["sim"])
         terms.append({"kind": kind_t, **opts})
     table["disturbance"]["terms"] = terms
 
     return _build(table, name, limits if limits is not None else Limits())
+
+
+def _check_can_act(where: str, kind: str, opts: Mapping[str, Any], sim: Mapping[str, Any]) -> None:
+    """A disturbance term whose values cannot act as given is refused: noise of frequencies
+    above the Nyquist rate of the physics step that applies it (they would alias to others)."""
+    if kind == "noise" and "bandwidth" in opts:
+        nyquist = 0.5 / float(sim["dt"])
+        if opts["bandwidth"] > nyquist:
+            raise ScenarioError(
+                f"{where}.bandwidth: {opts['bandwidth']!r} Hz is above the Nyquist rate "
+                f"1 / (2 sim.dt) = {nyquist:g} Hz of the physics step that applies tau_d "
+                "(its higher frequencies would alias to lower ones)"
+            )
 
 
 def _params(section: dict[str, Any], key: str) -> RobotParams:
@@ -349,6 +367,8 @@ def _checked_nominal(table: dict[str, Any]) -> RobotParams:
 
 
 def _checked_controller_type(table: dict[str, Any]) -> str:
+    """A controller this process can build: built in, or a plugin whose entry point loads
+    (its factory is called when the run is built)."""
     name = str(table["controller"]["type"])
     known = _controller_names()
     if name not in known:
@@ -357,6 +377,11 @@ def _checked_controller_type(table: dict[str, Any]) -> str:
             f"{sorted(known)} (plugins register under the entry-point group "
             f"'wmr_mujoco.controllers')"
         )
+    if name not in BUILTIN_CONTROLLERS:
+        try:
+            plugin_factory(name)
+        except PluginError as exc:
+            raise ScenarioError(str(exc)) from None
     return name
 
 
@@ -477,7 +502,16 @@ JOINT_CHECKS: tuple[JointCheck, ...] = (
     JointCheck("controller", ("controller.type",), lambda t, _: _checked_controller_type(t)),
     JointCheck(
         "physics",
-        ("robot", "ground", "contact", "payload", "motor", "sim.pose0", "sim.dt"),
+        (
+            "robot",
+            "ground",
+            "contact",
+            "payload",
+            "motor",
+            "sim.pose0",
+            "sim.dt",
+            "sim.plant",
+        ),
         lambda t, _: _checked_physics(t),
         _ROBOT,
     ),
@@ -489,7 +523,7 @@ JOINT_CHECKS: tuple[JointCheck, ...] = (
     ),
     # Checked while the table is read (from_table), not on a validated table:
     JointCheck("reference options", ("reference",), None),
-    JointCheck("disturbance terms", ("disturbance.terms",), None),
+    JointCheck("disturbance terms", ("disturbance.terms", "sim.dt"), None),
 )
 """Every check of values together that :func:`from_table` makes (besides each key's own).
 A batch checks these on the combinations of its varied keys instead of validating every
@@ -668,6 +702,9 @@ def _check_memory(
     if need <= limits.max_memory_bytes:
         return
     fmt = limits_mod.format_bytes
+    hint = (
+        f"raise it with {limits.flag} GIB" if limits.flag else "the physical memory of this machine"
+    )
     if nodes * limits_mod.HEADING_NODE_BYTES > n_steps * limits_mod.ROW_BYTES:
         what = (
             f"reference: the reference robot's heading table needs {nodes:.3g} nodes for "
@@ -679,7 +716,7 @@ def _check_memory(
         )
     raise ScenarioError(
         f"{what}; the run would need about {fmt(need)} of memory, more than the limit "
-        f"{fmt(limits.max_memory_bytes)} (raise it with --max-memory GIB)"
+        f"{fmt(limits.max_memory_bytes)} ({hint})"
     )
 
 
@@ -778,8 +815,11 @@ def read_table(source: str) -> tuple[dict[str, Any], str, str]:
             hint = difflib.get_close_matches(source, bundled_names(), n=1)
             extra = f"; did you mean {hint[0]!r}?" if hint else f"; bundled: {bundled_names()}"
             raise ScenarioError(f"{show(source)}: no such bundled scenario or file{extra}")
+        if (kind := special_kind(path)) is not None:
+            raise ScenarioError(f"{show(source)}: is {kind}, not a scenario file")
         if not path.is_file():
-            raise ScenarioError(f"{show(source)}: file not found")
+            what = "a folder, not a scenario file" if path.is_dir() else "file not found"
+            raise ScenarioError(f"{show(source)}: {what}")
         try:
             size = path.stat().st_size
             if size > limits_mod.MAX_SCENARIO_BYTES:
@@ -791,10 +831,13 @@ def read_table(source: str) -> tuple[dict[str, Any], str, str]:
                 data = f.read(limits_mod.MAX_SCENARIO_BYTES + 1)
             if len(data) > limits_mod.MAX_SCENARIO_BYTES:
                 raise ScenarioError(f"{source}: larger than a scenario file may be")
-            text = data.decode("utf-8")
+            text = data.decode("utf-8-sig")  # a byte-order mark is not part of the TOML
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError(f"{source}: cannot read: {exc}") from None
-        where, name = str(path), path.stem
+        # A file name of any bytes: the name the scenario goes by is text (it is written
+        # in logs, stores and messages), its undecodable bytes shown as \xNN.
+        where = str(path)
+        name = path.stem.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
     table = _parse_toml(text, where)
     check_depth(table, "")
     return table, name, text

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from wmr_mujoco.control.guard import GuardedController, PluginError, PluginFailure
 from wmr_mujoco.control.protocol import Controller, ControlOutput, StepController, control_step
 from wmr_mujoco.control.registry import (
     BUILTIN_CONTROLLERS,
@@ -13,6 +14,7 @@ from wmr_mujoco.control.registry import (
     TorqueGains,
     available_controllers,
     make_controller,
+    plugin_factory,
 )
 from wmr_mujoco.control.two_loop import (
     AdaptiveKinematicController,
@@ -32,8 +34,11 @@ __all__ = [
     "ControlOutput",
     "Controller",
     "ControllerSpec",
+    "GuardedController",
     "KinematicCommand",
     "KinematicGains",
+    "PluginError",
+    "PluginFailure",
     "StepController",
     "TorqueGains",
     "TwoLoop",
@@ -42,5 +47,6 @@ __all__ = [
     "available_controllers",
     "control_step",
     "make_controller",
+    "plugin_factory",
     "two_loop_step",
 ]

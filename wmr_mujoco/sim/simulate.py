@@ -18,7 +18,10 @@ numbers it gives alone, at any thread count.
 
 A control period that is not a whole number of physics steps is an error, not a rounding.
 Divergence (a non-finite value, a MuJoCo warning, a tracking error or torque beyond a
-bound) stops that run with a reason instead of raising; the other members run on.
+bound) stops that run with a reason instead of raising; the other members run on. So does
+a plugin controller's failure (:class:`~wmr_mujoco.control.guard.PluginFailure`): the run
+ends as failed at that step, the steps before it kept, the line in its summary as
+``plugin_failure``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from wmr_mujoco.control.guard import PluginFailure
 from wmr_mujoco.control.protocol import Controller, StepController
 from wmr_mujoco.disturbances import Disturbance, table, table_block
 from wmr_mujoco.interrupts import held_interrupts
@@ -43,7 +47,7 @@ from wmr_mujoco.reference import Reference
 from wmr_mujoco.signals import COLUMNS, WIDTH, Recorder, RecorderError, Signals
 from wmr_mujoco.sim import kernel
 from wmr_mujoco.sim.loop import Limits, LoopState, Sampled, Setup, Stop, run_chunk
-from wmr_mujoco.sim.metrics import RunMetrics
+from wmr_mujoco.sim.metrics import RunMetrics, accumulate
 from wmr_mujoco.sim.options import SimOptions
 from wmr_mujoco.sim.sensor import NO_COUNTS, make_sensor
 
@@ -201,6 +205,7 @@ class Member:
         self.k = 0
         self.code = Stop.OK
         self.stopped: RecorderError | None = None
+        self.failed: PluginFailure | None = None  # a plugin controller's failure ended it
         self.cut = False  # Ctrl-C stopped the run inside a chunk
         self.wall = 0.0
 
@@ -213,7 +218,7 @@ class Member:
     def running(self) -> bool:
         """Whether the run has steps left and nothing stopped it."""
         return (self.k < self.n_steps and self.code == Stop.OK and self.stopped is None
-                and not self.cut)  # fmt: skip
+                and not self.cut and self.failed is None)  # fmt: skip
 
     def key(self) -> tuple[Any, ...]:
         """What members stepped by one call must share: the numba types of everything the
@@ -272,10 +277,13 @@ class Member:
             self.controller.state = self.state.controller  # type: ignore[attr-defined]
         code = Stop.OK if self.stopped is not None else self.code
         interrupted = (self.stopped is not None or self.cut
-                       or (interrupted and code == Stop.OK and self.k < self.n_steps))  # fmt: skip
-        diverged = code != Stop.OK
+                       or (interrupted and code == Stop.OK and self.failed is None
+                           and self.k < self.n_steps))  # fmt: skip
+        diverged = code != Stop.OK or self.failed is not None
         options = self.options
-        reason = _reason(code, self.last_row, self.plant, options) if diverged else None
+        reason = _reason(code, self.last_row, self.plant, options) if code != Stop.OK else None
+        if self.failed is not None:
+            reason = str(self.failed)
         summary = {
             "plant": self.plant.name,
             "duration_s": self.metrics.n * options.control_dt,
@@ -287,6 +295,7 @@ class Member:
                 complete=not (diverged or interrupted),
                 wall_time_s=self.wall,
             ),
+            **({"plugin_failure": str(self.failed)} if self.failed is not None else {}),
         }
         signals = Signals(self.rows[: self.k]) if self.keep_signals else None
         if interrupted:
@@ -349,7 +358,14 @@ class _Group:
         for i in range(len(self.members)):
             if self.active[i]:
                 t0 = _time.perf_counter()
-                done, code, state = self.steps(*self.arguments(i))
+                args = self.arguments(i)
+                try:
+                    done, code, state = self.steps(*args)
+                except PluginFailure as exc:  # the run ends as failed; its steps before stay
+                    m = self.members[i]
+                    m.failed = exc
+                    done, code, state = min(max(exc.step - m.k, 0), len(args[-1])), Stop.OK, m.state
+                    accumulate(self.setups[i].metrics, args[-1][:done])
                 self.outcomes.append((done, code, state, _time.perf_counter() - t0))
 
     def take(self) -> int:

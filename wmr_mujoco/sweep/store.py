@@ -167,27 +167,34 @@ class StoreError(ScenarioError):
 _EXPECTED = "expected the results.sqlite of a wmr batch"
 
 
-def inspect_store(path: Path) -> dict[str, Any]:
-    """Read ``path`` without writing a byte (not even SQLite's ``-shm``/``-wal`` files)
-    and return its ``batch`` table (key -> decoded value); :class:`StoreError` unless it is
-    a store of :data:`STORE_FORMAT` with a batch definition."""
+def read_only(path: Path, expected: str) -> sqlite3.Connection:
+    """A connection that reads the SQLite database ``path`` without writing a byte (not
+    even SQLite's ``-shm``/``-wal`` files), or :class:`StoreError` naming the file and
+    ``expected`` (what it should have been) when it is empty or not SQLite."""
     try:
         with path.open("rb") as f:
             head = f.read(100)
     except OSError as exc:
-        raise StoreError(f"{path}: cannot read: {exc.strerror}; {_EXPECTED}") from None
+        raise StoreError(f"{path}: cannot read: {exc.strerror}; {expected}") from None
     if not head:
-        raise StoreError(f"{path}: empty file; {_EXPECTED}")
+        raise StoreError(f"{path}: empty file; {expected}")
     if not head.startswith(_SQLITE_MAGIC):
-        raise StoreError(f"{path}: not an SQLite database; {_EXPECTED}")
+        raise StoreError(f"{path}: not an SQLite database; {expected}")
     # Without a write-ahead log beside it the file is the whole database: read it as
     # immutable, so that SQLite creates no -shm file next to another program's database.
     wal = path.with_name(path.name + "-wal").exists()
     uri = f"{path.resolve().as_uri()}?mode=ro{'' if wal else '&immutable=1'}"
     try:
-        conn = sqlite3.connect(uri, uri=True)
+        return sqlite3.connect(uri, uri=True)
     except sqlite3.Error as exc:
-        raise StoreError(f"{path}: cannot open: {exc}; {_EXPECTED}") from None
+        raise StoreError(f"{path}: cannot open: {exc}; {expected}") from None
+
+
+def inspect_store(path: Path) -> dict[str, Any]:
+    """Read ``path`` without writing a byte (:func:`read_only`) and return its ``batch``
+    table (key -> decoded value); :class:`StoreError` unless it is a store of
+    :data:`STORE_FORMAT` with a batch definition."""
+    conn = read_only(path, _EXPECTED)
     try:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if not {"batch", "runs"} <= tables:
@@ -359,15 +366,23 @@ class ResultStore:
         return {int(i): str(rid) for i, rid in self._conn.execute("SELECT idx, run_id FROM runs")}
 
     def record(self, plan: RunPlan, result: RunResult, attempts: int) -> dict[str, Any]:
-        """Insert one finished run (one transaction) and return the row as stored."""
+        """Insert one finished run (one transaction) and return the row as stored.
+
+        A run that a controller plugin's failure ended (its summary's ``plugin_failure``)
+        did not diverge: it is recorded as ``error``, with that line as its ``error`` and the
+        metrics of the steps it ran.
+        """
         if result.status not in STATUSES:
             raise ValueError(f"run {plan.run_id}: {result.status!r} is not a result")
+        status, error = result.status, result.error
+        if failure := result.summary.get("plugin_failure"):
+            status, error = "error", str(failure)
         row: dict[str, Any] = {
             "run_id": plan.run_id,
             "idx": plan.index,
             "seed": plan.seed,
-            "status": result.status,
-            "error": result.error,
+            "status": status,
+            "error": error,
             "attempts": attempts,
             "finished_utc": _now(),
             **{k: _scalar(v) for k, v in plan.overrides.items()},

@@ -31,7 +31,7 @@ import hashlib
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,7 +48,7 @@ from wmr_mujoco.sweep.executors import (
     execute,
 )
 from wmr_mujoco.sweep.plan import RunPlan, canonical_json
-from wmr_mujoco.sweep.store import ResultStore, RunResult
+from wmr_mujoco.sweep.store import ResultStore, RunResult, StoreError, inspect_store, read_only
 from wmr_mujoco.sweep.study import (
     DEFAULT_STUDY,
     TUNE_JOB,
@@ -199,21 +199,117 @@ def _open(optuna: Any, out: Path, study: Study, *, resume: bool) -> tuple[Result
         return store, optuna.load_study(
             study_name="wmr-tune", storage=storage, sampler=_sampler(optuna, study, 0)
         )
-    store = ResultStore.open(out / "results.sqlite")
-    held = store.definition
+    # Both databases are read without writing a byte before either is opened for writing
+    # (SQLite would turn on its journal, Optuna write its schema into a file it does not
+    # recognise): a refused --resume leaves the folder as it found it.
+    held = inspect_store(out / "results.sqlite")["definition"]
     if held != definition:
-        store.close()
-        diff = sorted(k for k in {*held, *definition} if held.get(k) != definition.get(k))
-        raise ScenarioError(
-            f"--resume: {out} holds a different study (differs in: {', '.join(diff)}); "
-            "repeat the original command with --resume, or use a new --out"
-        )
+        raise ScenarioError(f"--resume: {out} holds {_other(held, definition)}")
+    inspect_study(out / "study.db", definition, tables=_optuna_tables(optuna))
     try:
         ostudy = optuna.load_study(study_name="wmr-tune", storage=storage)
-    except Exception as exc:  # not an Optuna database, or another study's
-        store.close()
-        raise ScenarioError(f"--resume: {out / 'study.db'}: not a wmr tune study ({exc})") from None
-    return store, ostudy
+    except Exception as exc:  # a schema this Optuna does not read
+        raise StoreError(f"{out / 'study.db'}: {_EXPECTED} ({exc})") from None
+    return ResultStore.open(out / "results.sqlite"), ostudy
+
+
+#: The tables every Optuna database has.
+CORE_TABLES = frozenset({"studies", "trials", "study_user_attributes", "trial_user_attributes"})
+
+
+def _optuna_tables(optuna: Any) -> set[str]:
+    """The tables of an Optuna database: with every one there, opening it writes nothing
+    (Optuna makes the tables it misses, and stamps a database without a revision)."""
+    try:
+        return set(optuna.storages._rdb.models.BaseModel.metadata.tables) | {"alembic_version"}
+    except AttributeError:  # another Optuna's layout: the tables every one has
+        return set(CORE_TABLES)
+
+
+def _other(held: dict[str, Any], definition: dict[str, Any]) -> str:
+    """What a folder holds instead of the study of ``definition``, in words."""
+    if held.get("kind") != "tune":
+        return "a wmr batch, not a study (its results.sqlite has no study definition)"
+    diff = sorted(k for k in {*held, *definition} if held.get(k) != definition.get(k))
+    return (
+        f"a different study (differs in: {', '.join(diff)}); repeat the original command "
+        "with --resume, or use a new --out"
+    )
+
+
+_EXPECTED = "expected the study.db of a wmr tune study"
+#: What each finished trial of a study holds besides Optuna's own (``_tell``).
+TRIAL_ATTRS = ("run_ids", "failed_plants", "worst")
+
+
+def inspect_study(
+    path: Path,
+    definition: dict[str, Any],
+    *,
+    tables: Collection[str] = CORE_TABLES,
+) -> None:
+    """Check that ``path`` is the Optuna database of the study of ``definition``, reading
+    it without writing a byte; :class:`StoreError` naming the file and what it holds else:
+    an empty file, another program's database, one that lacks some of ``tables``, another
+    study's, a trial whose attributes were removed."""
+    import json
+    import sqlite3
+
+    conn = read_only(path, _EXPECTED)
+    try:
+        found = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if not {"studies", "trials"} <= found:
+            held = ", ".join(sorted(found)[:5]) or "no tables"
+            raise StoreError(f"{path}: not an Optuna database ({held}); {_EXPECTED}")
+        if missing := sorted(set(tables) - found):
+            raise StoreError(
+                f"{path}: an Optuna database without its table {missing[0]} (edited?); {_EXPECTED}"
+            )
+        for table in ("version_info", "alembic_version"):
+            if table in tables and conn.execute(f"SELECT count(*) FROM {table}").fetchone()[0] != 1:
+                raise StoreError(
+                    f"{path}: an Optuna database whose {table} is not one row (edited?); "
+                    f"{_EXPECTED}"
+                )
+        row = conn.execute("SELECT study_id FROM studies WHERE study_name = 'wmr-tune'").fetchone()
+        if row is None:
+            names = [r[0] for r in conn.execute("SELECT study_name FROM studies LIMIT 3")]
+            raise StoreError(
+                f"{path}: holds no wmr tune study (studies: {names or 'none'}); {_EXPECTED}"
+            )
+        (sid,) = row
+        attr = conn.execute(
+            "SELECT value_json FROM study_user_attributes WHERE study_id = ? AND key = ?",
+            (sid, "definition"),
+        ).fetchone()
+        try:
+            study_of = json.loads(json.loads(attr[0])) if attr else None
+        except (TypeError, ValueError):
+            study_of = None
+        if study_of != definition:
+            raise StoreError(
+                f"{path}: the study of another definition than its folder's results.sqlite "
+                "(from another study folder?); use the folder's own study.db, or a new --out"
+            )
+        for number, trial_id in conn.execute(
+            "SELECT number, trial_id FROM trials WHERE study_id = ? AND state = 'COMPLETE'",
+            (sid,),
+        ):
+            keys = {
+                r[0]
+                for r in conn.execute(
+                    "SELECT key FROM trial_user_attributes WHERE trial_id = ?", (trial_id,)
+                )
+            }
+            if missing := [k for k in TRIAL_ATTRS if k not in keys]:
+                raise StoreError(
+                    f"{path}: trial {number} lacks its attributes {', '.join(missing)} "
+                    "(edited?); it cannot be continued; use a new --out"
+                )
+    except sqlite3.Error as exc:
+        raise StoreError(f"{path}: unreadable SQLite database ({exc}); {_EXPECTED}") from None
+    finally:
+        conn.close()
 
 
 def _create_study(optuna: Any, path: Path, study: Study, definition: dict[str, Any]) -> None:
@@ -250,16 +346,27 @@ def _run(
     echo: Callable[..., None] = print if options.echo else lambda *a, **k: None
     TrialState = optuna.trial.TrialState
     rows = {r["run_id"]: r for r in store.rows()}
-    trials: dict[int, TrialResult] = {
-        t.number: _from_frozen(study, t) for t in ostudy.trials if t.state == TrialState.COMPLETE
-    }
-    # Trials asked by an interrupted call and never told: one process at a time holds the
-    # folder, so every RUNNING trial is one of them. (A Trial of a stored trial takes its id,
-    # which FrozenTrial holds only privately.)
-    stale = [
-        optuna.trial.Trial(ostudy, ft._trial_id)
-        for ft in ostudy.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    ]
+    try:
+        trials = {
+            t.number: _from_frozen(study, t)
+            for t in ostudy.trials
+            if t.state == TrialState.COMPLETE
+        }
+        # Trials asked by an interrupted call and never told: one process at a time holds
+        # the folder, so every RUNNING trial is one of them. (A Trial of a stored trial
+        # takes its id, which FrozenTrial holds only privately.)
+        stale = [
+            optuna.trial.Trial(ostudy, ft._trial_id)
+            for ft in ostudy.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        ]
+    # What Optuna or _from_frozen raise on rows that are not what they wrote (Optuna
+    # asserts on some: a finite value that is NULL).
+    except (LookupError, TypeError, ValueError, AttributeError, AssertionError) as exc:
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:160]
+        raise StoreError(
+            f"{out / 'study.db'}: its trials do not read back ({why}); it cannot be "
+            "continued; use a new --out"
+        ) from None
     where = (
         f"on Dask at {options.scheduler}"
         if client is not None
@@ -299,8 +406,8 @@ def _run(
             for n, sampled, _ in round_:
                 try:
                     plans[n] = study.plan(n, sampled)
-                except ScenarioError:  # values valid alone that clash (sim.dt, control_dt)
-                    invalid[n] = invalid_trial(study, n, sampled)
+                except ScenarioError as exc:  # values valid alone that clash (dt, control_dt)
+                    invalid[n] = invalid_trial(study, n, sampled, str(exc))
             todo, queued = [], set()
             for plist in plans.values():
                 for p in plist:
@@ -309,9 +416,11 @@ def _run(
                         queued.add(p.run_id)
 
             def record(plan: RunPlan, result: RunResult, attempts: int) -> None:
+                nonlocal ran
                 rows[plan.run_id] = store.record(plan, result, attempts)
+                ran += 1  # counted as recorded: an interrupted round's runs count too
 
-            ran += _execute(todo, record, options, workers, client, job)
+            _execute(todo, record, options, workers, client, job)
             if any(p.run_id not in rows for p in todo):  # a run reached by Ctrl-C on Dask
                 raise KeyboardInterrupt
             for n, sampled, handle in round_:
@@ -363,7 +472,8 @@ def _run(
 
 
 def _tell(ostudy: Any, trial: Any, tr: TrialResult) -> None:
-    """Report ``tr`` to Optuna: values, the divergence constraint, what the history needs."""
+    """Report ``tr`` to Optuna: values, the divergence constraint, what the history needs
+    (:data:`TRIAL_ATTRS`, and why it is infeasible)."""
     trial.set_constraint("plants_failed", float(len(tr.failed)))
     for key, value in _attrs(tr).items():
         trial.set_user_attr(key, value)
@@ -378,21 +488,36 @@ def _attrs(tr: TrialResult) -> dict[str, Any]:
         "failed_plants": list(tr.failed),
         "worst": worst,
         "spread": spread,
+        "infeasible": tr.infeasible,
     }
 
 
 def _from_frozen(study: Study, ft: Any) -> TrialResult:
+    """A finished trial as ``_tell`` stored it; ``ValueError`` (or ``TypeError``,
+    ``KeyError``) for one that is not what it stored: its parameters outside the spaces,
+    its attributes of other shapes, values of another count."""
     a = ft.user_attrs
-    worst = {k: (math.nan if v is None else float(v)) for k, v in a["worst"].items()}
+    worst = {str(k): (math.nan if v is None else float(v)) for k, v in a["worst"].items()}
     spread = math.nan if a.get("spread") is None else float(a["spread"])
+    params = dict(ft.params)
+    if set(params) != {s.key for s in study.spaces} or not all(
+        s.contains(params[s.key]) for s in study.spaces
+    ):
+        raise ValueError(f"trial {ft.number}: parameters {params} outside the study's spaces")
+    values = tuple(float(v) for v in ft.values)
+    run_ids = tuple(a["run_ids"])
+    failed = tuple(int(i) for i in a["failed_plants"])
+    if len(values) != len(study.objectives) or not all(isinstance(r, str) for r in run_ids):
+        raise ValueError(f"trial {ft.number}: its values or run ids are not the study's")
     return TrialResult(
         ft.number,
-        dict(ft.params),
-        tuple(a["run_ids"]),
+        params,
+        run_ids,
         worst,
-        tuple(a["failed_plants"]),
-        tuple(ft.values),
+        failed,
+        values,
         spread,
+        str(a.get("infeasible", "")),
     )
 
 

@@ -307,6 +307,16 @@ def metric_declarations() -> dict[str, tuple[str, str, str]]:
     }  # fmt: skip
 
 
+def conditional_metric_declarations() -> dict[str, tuple[str, str, str]]:
+    """The keys of ``summary.json`` that only some runs write, as :func:`metric_declarations`."""
+    return {
+        "plugin_failure": ("", "", "a run its controller plugin's failure ended: the line "
+                           "naming the plugin, the control step and what it did "
+                           "([robustness.md](../robustness.md#controller-plugins-are-untrusted))"),
+        "log_error": ("", "", "a run whose log could not be written to its end: why"),
+    }  # fmt: skip
+
+
 def summary_keys() -> list[str]:
     """The keys of ``summary.json`` in the order a real run writes them (0.01 s, analytic)."""
     from wmr_mujoco import config, runner
@@ -327,6 +337,12 @@ def metrics_page() -> str:
     body = table(
         ("key", "unit", "components", "meaning"),
         ((f"`{k}`", *declared[k]) for k in written),
+    )
+    body += section(
+        "Written only by some runs",
+        "Beside the keys above, a run that ended in one of these ways also holds:",
+        ("key", "unit", "components", "meaning"),
+        ((f"`{k}`", *v) for k, v in conditional_metric_declarations().items()),
     )
     intro = (
         "The keys of a run's `summary.json` (and of `SimResult.summary()` in Python), in the "

@@ -1,4 +1,4 @@
-"""Closed loop (issue 3): controllers, disturbances, measurement and the runner.
+"""Closed loop: controllers, disturbances, measurement and the runner.
 
 Every test states its known truth and tolerance. Durations are as short as the claim
 allows; the analytic plant is used where MuJoCo adds nothing to the claim.

@@ -1,4 +1,4 @@
-"""Hostile use (issue 13): every failure is one line with the right exit code, nothing lost.
+"""Hostile use: every failure is one line with the right exit code, nothing lost.
 
 Exit codes from the one top-level handler, outputs that cannot be written (a real read-only
 mount and a real full disk where the test may mount a tmpfs), one writer per folder (two

@@ -1,4 +1,4 @@
-"""Property-based hostile input (issue 13, point 7): the scenario schema, ``--set`` and
+"""Property-based hostile input: the scenario schema, ``--set`` and
 ``--vary`` values, and byte-level fuzzing of the logs given to ``plot`` and ``recover``.
 
 The property everywhere: whatever the input, the answer is a result or the project's own

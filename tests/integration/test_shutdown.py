@@ -1,4 +1,4 @@
-"""How a `wmr run` ends when it is told to stop, or its log writer dies (issue 13 point 4).
+"""How a `wmr run` ends when it is told to stop, or its log writer dies.
 
 Real processes, real signals: every test starts `wmr run` as a user would, interferes,
 and checks the exit code, the one line on stderr and what is on disk: either nothing of

@@ -8,7 +8,8 @@ options is kept by hand.
 
 What each page is made from:
 
-- docs/reference/keys.md: the scenario schema (``wmr_mujoco.config.schema.SCHEMA``), the
+- docs/reference/keys.md: the scenario keys' declarations (``wmr_mujoco.keys.param`` on the
+  dataclasses, gathered in ``wmr_mujoco.config.schema.SCHEMA``), the
   reference paths' constructors and the disturbance kinds (:func:`key_declarations`);
 - docs/reference/signals.md: the signal table ``wmr_mujoco.signals.SIGNALS``;
 - docs/reference/metrics.md: the keys of ``summary.json``, as a real (short, analytic) run
@@ -104,15 +105,13 @@ class Key(NamedTuple):
 
 
 def key_declarations() -> list[Key]:
-    """Every fixed scenario key, read from the schema: name, default, checked range, doc."""
-    from wmr_mujoco.config.schema import SCHEMA, Interval, flat_keys
+    """Every fixed scenario key, read from its declaration (``wmr_mujoco.keys.param``, gathered
+    into the schema): name, default, checked range, doc."""
+    from wmr_mujoco.config.schema import SCHEMA
+    from wmr_mujoco.keys import Interval, flat_keys
 
     def checked(check: Any) -> str:
-        if not isinstance(check, Interval):
-            return ""
-        lo = None if check.lo is None else f"{'>' if check.lo_open else '>='} {check.lo:g}"
-        hi = None if check.hi is None else f"<= {check.hi:g}"
-        return ", ".join(x for x in (lo, hi) if x) or "finite"
+        return check.phrase() if isinstance(check, Interval) else ""
 
     return [Key(k, f.default, checked(f.check), f.doc) for k, f in flat_keys(SCHEMA).items()]
 

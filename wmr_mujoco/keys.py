@@ -68,7 +68,8 @@ class Interval:
 
     Called as ``check(key, v)`` it speaks as the scenario does (:class:`ScenarioError`,
     ``"robot.m_c: must be > 0, got -1.0"``); :meth:`require` speaks as a Python argument
-    does (``ValueError``, ``"vx must be > 0, got -1.0"``).
+    does (``ValueError``, ``"vx must be > 0, got -1.0"``); :meth:`read` reads a number
+    written on the command line.
     """
 
     lo: float | None = None
@@ -119,6 +120,17 @@ class Interval:
         if why in ("overflow", "finite"):
             raise ValueError(f"{name} must be finite, got {show(x)}")
         raise ValueError(f"{name} {self._bound(why, x)}")
+
+    def read(self, name: str, raw: str) -> float:
+        """The number written as ``raw`` (a command-line value), or :class:`ScenarioError`
+        ``"NAME: expected a number, got 'abc'"`` quoting the text as given."""
+        try:
+            x = float(raw)
+        except ValueError:
+            raise ScenarioError(f"{name}: expected a number, got {raw.strip()!r}") from None
+        if not math.isfinite(x):
+            raise ScenarioError(f"{name}: expected a finite number, got {raw.strip()!r}")
+        return self(name, x)
 
     def phrase(self) -> str:
         """The range in words, for the docs: ``> 0``, ``>= 0.01, <= 10000``, ``finite``."""

@@ -59,6 +59,7 @@ from wmr_mujoco.config import (
     parse_set,
 )
 from wmr_mujoco.config.limits import MAX_NESTING
+from wmr_mujoco.keys import FINITE
 
 SpecKind = Literal["grid", "list", "uniform", "normal"]
 
@@ -100,13 +101,7 @@ def _bad(text: str, why: str) -> ScenarioError:
 
 
 def _float(text: str, raw: str, what: str) -> float:
-    try:
-        v = float(raw)
-    except ValueError:
-        raise _bad(text, f"{what}: expected a number, got {raw.strip()!r}") from None
-    if not math.isfinite(v):
-        raise _bad(text, f"{what}: expected a finite number, got {raw.strip()!r}")
-    return v
+    return FINITE.read(f"--vary {text}: {what}", raw)
 
 
 def _is_int(raw: str) -> bool:

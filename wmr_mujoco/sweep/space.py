@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from wmr_mujoco.config import Scenario, ScenarioError
+from wmr_mujoco.keys import FINITE
 from wmr_mujoco.sweep.plan import canonical_json, get_dotted, overlapping, parse_vary
 
 SpaceKind = Literal["loguniform", "uniform", "int", "choice"]
@@ -143,13 +144,7 @@ def _bad_param(text: str, why: str) -> ScenarioError:
 
 
 def _bound(text: str, raw: str, what: str) -> float:
-    try:
-        v = float(raw)
-    except ValueError:
-        raise _bad_param(text, f"{what}: expected a number, got {raw.strip()!r}") from None
-    if not math.isfinite(v):
-        raise _bad_param(text, f"{what}: expected a finite number, got {raw.strip()!r}")
-    return v
+    return FINITE.read(f"--param {text}: {what}", raw)
 
 
 def parse_param(item: str) -> ParamSpace:

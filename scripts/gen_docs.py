@@ -425,7 +425,7 @@ def command_declarations() -> tuple[argparse.ArgumentParser, Commands]:
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    helps = {a.dest: a.help or "" for a in sub._choices_actions}
+    helps = {a.dest: (a.help or "").replace("%%", "%") for a in sub._choices_actions}
     return parser, {name: (helps.get(name, ""), p) for name, p in sub.choices.items()}
 
 

@@ -195,3 +195,17 @@ def test_wmr_run_plain_loop_gives_the_same_summary(tmp_path: Path):
     assert {k: v for k, v in a.items() if k not in timing} == {
         k: v for k, v in b.items() if k not in timing
     }
+
+
+def test_every_help_page_prints() -> None:
+    """``wmr --help`` and ``wmr COMMAND --help`` print their usage and exit 0 (argparse
+    expands each help as a %-format: a bare ``%`` in one ended ``wmr --help`` in exit 3)."""
+    from wmr_mujoco.cli.commands import REGISTRY
+
+    top = wmr("--help")
+    assert top.returncode == 0, top.stderr
+    assert "usage: wmr" in top.stdout and "95 % intervals" in top.stdout
+    for command in REGISTRY:
+        page = wmr(command.name, "--help")
+        assert page.returncode == 0, (command.name, page.stderr)
+        assert page.stdout.startswith(f"usage: wmr {command.name}"), command.name

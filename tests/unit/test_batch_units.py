@@ -271,7 +271,7 @@ def test_huge_plans_are_refused_before_a_value_is_drawn() -> None:
 
 
 def test_the_parsers_max_runs_default_is_the_packages() -> None:
-    from wmr_mujoco.cli.parser import build_parser
+    from wmr_mujoco.cli import build_parser
     from wmr_mujoco.sweep import MAX_RUNS
 
     batch = build_parser()._subparsers._group_actions[0].choices["batch"]  # type: ignore[union-attr]

@@ -57,9 +57,9 @@ def test_no_function_imports_the_package() -> None:
 
 def test_the_handler_imports_what_each_command_imports() -> None:
     """Every module a ``wmr`` command imports inside its function (what is not the standard
-    library) is in its ``IMPORTS`` entry, which the handler imports first with Ctrl-C held:
-    a module left out would be imported with Ctrl-C live, where CPython 3.11 can misreport
-    an interrupt (cli/handler.py)."""
+    library) is in its declared ``imports`` (``commands.REGISTRY``), which the handler
+    imports first with Ctrl-C held: a module left out would be imported with Ctrl-C live,
+    where CPython 3.11 can misreport an interrupt (cli/handler.py)."""
     import importlib.util
     import sys
 
@@ -73,10 +73,9 @@ def test_the_handler_imports_what_each_command_imports() -> None:
 
     tree = ast.parse(Path(commands.__file__).read_text())
     functions = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
-    assert set(commands.IMPORTS) == set(commands.COMMANDS)
-    for name, fn in commands.COMMANDS.items():
+    for command in commands.REGISTRY:
         wanted: set[str] = set()
-        for node in ast.walk(functions[fn.__name__]):
+        for node in ast.walk(functions[command.run.__name__]):
             if isinstance(node, ast.ImportFrom) and node.module:
                 for alias in node.names:  # ``from pkg import mod`` imports pkg.mod
                     sub = f"{node.module}.{alias.name}"
@@ -85,11 +84,12 @@ def test_the_handler_imports_what_each_command_imports() -> None:
                 wanted |= {a.name for a in node.names}
         wanted = {m for m in wanted if m.split(".")[0] not in sys.stdlib_module_names}
         wanted -= {"wmr_mujoco.outputs"}  # imported by the handler itself
-        missing = wanted - set(commands.IMPORTS[name])
-        assert not missing, f"wmr {name}: IMPORTS lacks {sorted(missing)}"
+        missing = wanted - set(command.imports)
+        assert not missing, f"wmr {command.name}: imports lacks {sorted(missing)}"
 
 
 _EARLY_PROBE = """
+import dataclasses
 import sys
 from wmr_mujoco.cli import commands, handler
 
@@ -114,7 +114,9 @@ def command(args):
     seen["heavy_then"] = "mujoco" in sys.modules and "wmr_mujoco.sweep" in sys.modules
     return 0
 
-commands.EARLY["batch"] = start
+handler.REGISTRY = tuple(
+    dataclasses.replace(c, early=start) if c.name == "batch" else c for c in handler.REGISTRY
+)
 commands.COMMANDS["batch"] = command
 code = handler.main(["batch", "paper-uncertain", "--vary", "robot.m_c=20,40"])
 print("early:", seen["heavy"], seen["handed"], seen["heavy_then"], seen.get("ended"), code)
@@ -122,7 +124,7 @@ print("early:", seen["heavy"], seen["handed"], seen["heavy_then"], seen.get("end
 
 
 def test_batch_starts_its_plotter_before_the_commands_imports() -> None:
-    """``wmr batch`` forks its plotter (``EARLY``) before MuJoCo and the package load, so
+    """``wmr batch`` forks its plotter (its ``early``) before MuJoCo and the package load, so
     that matplotlib loads in it on the other core meanwhile; the plotter's module itself
     imports none of them; the command gets it as ``args.early``, and it is ended after."""
     import subprocess
@@ -130,7 +132,8 @@ def test_batch_starts_its_plotter_before_the_commands_imports() -> None:
 
     from wmr_mujoco.cli import commands
 
-    assert commands.EARLY["batch"] is commands.start_plotter
+    (batch,) = [c for c in commands.REGISTRY if c.name == "batch"]
+    assert batch.early is commands.start_plotter
     out = subprocess.run(
         [sys.executable, "-c", _EARLY_PROBE], capture_output=True, text=True, check=True
     ).stdout.splitlines()

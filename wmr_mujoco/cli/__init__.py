@@ -1,9 +1,11 @@
-"""The ``wmr`` command line: parser (:mod:`~wmr_mujoco.cli.parser`), commands
-(:mod:`~wmr_mujoco.cli.commands`) and the one top-level handler
+"""The ``wmr`` command line: the commands, each declared once
+(:data:`~wmr_mujoco.cli.commands.REGISTRY`, their arguments in
+:mod:`~wmr_mujoco.cli.parser`), and the one top-level handler
 (:mod:`~wmr_mujoco.cli.handler`) that maps every ending to an exit code."""
 
 from __future__ import annotations
 
+from wmr_mujoco.cli.commands import build_parser
 from wmr_mujoco.cli.errors import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -13,7 +15,6 @@ from wmr_mujoco.cli.errors import (
     UserError,
 )
 from wmr_mujoco.cli.handler import main
-from wmr_mujoco.cli.parser import build_parser
 
 __all__ = [
     "EXIT_BAD_INPUT",

@@ -14,7 +14,9 @@ from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
+from wmr_mujoco.cli import parser
 from wmr_mujoco.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, UserError
+from wmr_mujoco.cli.parser import Command
 
 
 def _fmt(v: Any) -> str:
@@ -618,62 +620,128 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {
-    "run": cmd_run,
-    "batch": cmd_batch,
-    "tune": cmd_tune,
-    "compare": cmd_compare,
-    "identify": cmd_identify,
-    "plot": cmd_plot,
-    "recover": cmd_recover,
-    "reproduce": cmd_reproduce,
-    "layout": cmd_layout,
-    "model": cmd_model,
-    "scenarios": cmd_scenarios,
-    "stress": cmd_stress,
-}
+REGISTRY: tuple[Command, ...] = (
+    Command(
+        "run",
+        "run one scenario",
+        parser.run_arguments,
+        cmd_run,
+        imports=(
+            "wmr_mujoco.recording",
+            "wmr_mujoco.runner",
+            "wmr_mujoco.config",
+            "wmr_mujoco.analysis.figures",
+        ),
+    ),
+    Command(
+        "batch",
+        "sweep scenario keys (grid or Monte-Carlo)",
+        parser.batch_arguments,
+        cmd_batch,
+        # folder_kind (the --resume check) reads stores and knows the stress effects
+        imports=("wmr_mujoco.sweep", "wmr_mujoco.sweep.store", "wmr_mujoco.sweep.stress"),
+        early=start_plotter,
+    ),
+    Command(
+        "tune",
+        "tune gains over a set of plants (Optuna), validate them, report",
+        parser.tune_arguments,
+        cmd_tune,
+        imports=(
+            "wmr_mujoco.sweep.space",
+            "wmr_mujoco.sweep.tune",
+            "wmr_mujoco.sweep.store",
+            "wmr_mujoco.sweep.stress",
+        ),
+        description="Tune scenario keys with Optuna so that the controller does well on every "
+        "plant of the --over set at once; without arguments, run the bundled study "
+        "robust-asmc. A study (bundled name or TOML file with a [study] table) supplies "
+        "every option; --param, --over, --holdout and --objective given here replace its own.",
+    ),
+    Command(
+        "compare",
+        "compare a logged run with the analytic models",
+        parser.compare_arguments,
+        cmd_compare,
+        imports=("wmr_mujoco.analysis.compare",),
+    ),
+    Command(
+        "identify",
+        "estimate the plant's m, I and d from a log, with 95 % intervals",
+        parser.identify_arguments,
+        cmd_identify,
+        imports=(
+            "wmr_mujoco.analysis.identify",
+            "wmr_mujoco.analysis.identify_report",
+            "wmr_mujoco.analysis.identify_sysid",
+        ),
+        description="Fit eq. 2 to the logged wheel torques and motion by least squares: the "
+        "plant's mass m, yaw inertia I about P0 and centre-of-mass offset d (optionally wheel "
+        "damping and a torque bias), each with a 95 % interval, beside the logged truth and "
+        "the controller's adaptive d_hat. Writes identify.json, identify.md and figures.",
+    ),
+    Command(
+        "plot",
+        "the paper's figures from a log",
+        parser.plot_arguments,
+        cmd_plot,
+        imports=("wmr_mujoco.analysis.figures",),
+    ),
+    Command(
+        "recover",
+        "rebuild an indexed log from a truncated one",
+        parser.recover_arguments,
+        cmd_recover,
+        imports=(
+            "wmr_mujoco.recording",
+            "wmr_mujoco.recording.recover",
+        ),
+    ),
+    Command(
+        "reproduce",
+        "run the paper's cases and write REPORT.md",
+        parser.reproduce_arguments,
+        cmd_reproduce,
+        imports=("wmr_mujoco.analysis.report",),
+    ),
+    Command(
+        "layout",
+        "write the Foxglove layout file",
+        parser.layout_arguments,
+        cmd_layout,
+        imports=("wmr_mujoco.recording",),
+    ),
+    Command(
+        "model",
+        "write the robot's MJCF",
+        parser.model_arguments,
+        cmd_model,
+        imports=("mujoco", "wmr_mujoco.config", "wmr_mujoco.model"),
+    ),
+    Command(
+        "stress",
+        "every built-in controller over graded severities of each physical effect",
+        parser.stress_arguments,
+        cmd_stress,
+        imports=(
+            "wmr_mujoco.sweep",
+            "wmr_mujoco.sweep.stress",
+        ),
+    ),
+    Command(
+        "scenarios",
+        "list bundled scenarios and controllers",
+        parser.scenarios_arguments,
+        cmd_scenarios,
+        imports=("wmr_mujoco.config", "wmr_mujoco.control"),
+    ),
+)
+"""Every ``wmr`` command, in the order ``wmr --help`` lists them."""
 
-EARLY: dict[str, Callable[[argparse.Namespace], AbstractContextManager[Any]]] = {
-    "batch": start_plotter,
-}
-"""What a command starts before the handler imports its modules: the handler enters it,
-hands it to the command as ``args.early`` (None for the others) and leaves it after."""
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {c.name: c.run for c in REGISTRY}
+"""``{name: its function}``, the handler's table (tests replace a command in it)."""
 
-IMPORTS: dict[str, tuple[str, ...]] = {
-    "run": (
-        "wmr_mujoco.recording",
-        "wmr_mujoco.runner",
-        "wmr_mujoco.config",
-        "wmr_mujoco.analysis.figures",
-    ),
-    # folder_kind (the --resume check) reads stores and knows the stress effects
-    "batch": ("wmr_mujoco.sweep", "wmr_mujoco.sweep.store", "wmr_mujoco.sweep.stress"),
-    "tune": (
-        "wmr_mujoco.sweep.space",
-        "wmr_mujoco.sweep.tune",
-        "wmr_mujoco.sweep.store",
-        "wmr_mujoco.sweep.stress",
-    ),
-    "compare": ("wmr_mujoco.analysis.compare",),
-    "identify": (
-        "wmr_mujoco.analysis.identify",
-        "wmr_mujoco.analysis.identify_report",
-        "wmr_mujoco.analysis.identify_sysid",
-    ),
-    "plot": ("wmr_mujoco.analysis.figures",),
-    "recover": (
-        "wmr_mujoco.recording",
-        "wmr_mujoco.recording.recover",
-    ),
-    "reproduce": ("wmr_mujoco.analysis.report",),
-    "layout": ("wmr_mujoco.recording",),
-    "model": ("mujoco", "wmr_mujoco.config", "wmr_mujoco.model"),
-    "scenarios": ("wmr_mujoco.config", "wmr_mujoco.control"),
-    "stress": (
-        "wmr_mujoco.sweep",
-        "wmr_mujoco.sweep.stress",
-    ),
-}
-"""The modules each command imports (inside the function, so that ``wmr --help`` stays
-quick): the handler imports them first, with Ctrl-C held (``handler._main`` says why).
-``tests/unit/test_layers.py`` holds this table to the functions' own imports."""
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``wmr`` argument parser."""
+    return parser.build_parser(REGISTRY)

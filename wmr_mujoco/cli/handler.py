@@ -35,7 +35,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
-from wmr_mujoco.cli.commands import COMMANDS, EARLY, IMPORTS
+from wmr_mujoco.cli.commands import COMMANDS, REGISTRY, build_parser
 from wmr_mujoco.cli.errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
@@ -43,7 +43,6 @@ from wmr_mujoco.cli.errors import (
     EXIT_OK,
     UserError,
 )
-from wmr_mujoco.cli.parser import build_parser
 from wmr_mujoco.interrupts import (
     HELD,
     begin_process,
@@ -231,9 +230,10 @@ def _command(argv: list[str], on_stop: Callable[[int, Any], None], name: list[st
         # What the command starts early (a helper process) starts before them, light.
         with ExitStack() as early:
             with deferred_interrupts():
-                start = EARLY.get(args.command)
+                command = next(c for c in REGISTRY if c.name == args.command)
+                start = command.early
                 args.early = early.enter_context(start(args)) if start is not None else None
-                for module in ("mujoco", *IMPORTS[args.command]):
+                for module in ("mujoco", *command.imports):
                     importlib.import_module(module)
             return COMMANDS[args.command](args)
     except KeyboardInterrupt:

@@ -1,8 +1,61 @@
-"""The ``wmr`` argument parser: every command, its arguments and their help."""
+"""The ``wmr`` argument parser: each command's arguments and their help.
+
+A command is declared once, as a :class:`Command` of ``wmr_mujoco.cli.commands.REGISTRY``:
+its name, help, arguments (one function here), the function that runs it and the modules it
+imports. :func:`build_parser` makes the parser of such declarations; this module imports
+nothing of the package, so that ``wmr --help`` stays quick.
+"""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable, Iterable
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Command:
+    """One ``wmr`` command.
+
+    Attributes:
+        name: ``wmr NAME``.
+        help: one line, in ``wmr --help``.
+        arguments: adds the command's arguments to its parser.
+        run: ``args -> exit code``.
+        imports: the modules ``run`` imports (inside the function, so that ``wmr --help``
+            stays quick): the handler imports them first, with Ctrl-C held
+            (``handler._command`` says why); ``tests/unit/test_layers.py`` holds them to the
+            function's own imports.
+        description: the paragraph of ``wmr NAME --help`` (default: the help).
+        early: what the command starts before the handler imports its modules: the handler
+            enters it, hands it to the command as ``args.early`` (None for the others) and
+            leaves it after.
+    """
+
+    name: str
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    imports: tuple[str, ...] = ()
+    description: str | None = None
+    early: Callable[[argparse.Namespace], AbstractContextManager[Any]] | None = None
+
+
+def build_parser(commands: Iterable[Command]) -> argparse.ArgumentParser:
+    """The ``wmr`` parser of ``commands``, in their order."""
+    parser = argparse.ArgumentParser(
+        prog="wmr",
+        description="MuJoCo testbed for adaptive sliding-mode trajectory tracking "
+        "of a nonholonomic wheeled mobile robot (Koubaa et al.).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for c in commands:
+        # argparse expands a command's help as a %-format ("95 % intervals" would break it)
+        help_ = c.help.replace("%", "%%")
+        c.arguments(sub.add_parser(c.name, help=help_, description=c.description))
+    return parser
 
 
 def _add_set(p: argparse.ArgumentParser) -> None:
@@ -40,15 +93,7 @@ def _add_max_runs(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="wmr",
-        description="MuJoCo testbed for adaptive sliding-mode trajectory tracking "
-        "of a nonholonomic wheeled mobile robot (Koubaa et al.).",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    p = sub.add_parser("run", help="run one scenario")
+def run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="bundled scenario name (see `wmr scenarios`) or FILE.toml")
     _add_set(p)
     p.add_argument("--out", help="output folder (default: a new folder under runs/)")
@@ -73,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="step in plain Python instead of the compiled loop (the same numbers, ~4x slower)",
     )
 
-    p = sub.add_parser("batch", help="sweep scenario keys (grid or Monte-Carlo)")
+
+def batch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario")
     p.add_argument(
         "--vary",
@@ -97,14 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_max_runs(p, "a plan")
 
-    p = sub.add_parser(
-        "tune",
-        help="tune gains over a set of plants (Optuna), validate them, report",
-        description="Tune scenario keys with Optuna so that the controller does well on every "
-        "plant of the --over set at once; without arguments, run the bundled study "
-        "robust-asmc. A study (bundled name or TOML file with a [study] table) supplies "
-        "every option; --param, --over, --holdout and --objective given here replace its own.",
-    )
+
+def tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario",
         nargs="?",
@@ -163,18 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_max_runs(p, "a study (trials x plants, and the report's validation runs)")
 
-    p = sub.add_parser("compare", help="compare a logged run with the analytic models")
+
+def compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="RUN.mcap")
     p.add_argument("--out", default=None, help="output folder (default: next to the log)")
 
-    p = sub.add_parser(
-        "identify",
-        help="estimate the plant's m, I and d from a log, with 95 % intervals",
-        description="Fit eq. 2 to the logged wheel torques and motion by least squares: the "
-        "plant's mass m, yaw inertia I about P0 and centre-of-mass offset d (optionally wheel "
-        "damping and a torque bias), each with a 95 % interval, beside the logged truth and "
-        "the controller's adaptive d_hat. Writes identify.json, identify.md and figures.",
-    )
+
+def identify_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="RUN.mcap")
     p.add_argument(
         "--params",
@@ -196,21 +231,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip the refinement with mujoco.sysid on the log's MuJoCo model",
     )
 
-    p = sub.add_parser("plot", help="the paper's figures from a log")
+
+def plot_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="RUN.mcap")
     p.add_argument("--out", default=None, help="output folder (default: plots/ next to the log)")
 
-    p = sub.add_parser("recover", help="rebuild an indexed log from a truncated one")
+
+def recover_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="RUN.mcap (e.g. from a run that was killed)")
     p.add_argument("-o", "--output", required=True, help="FIXED.mcap to write")
 
-    p = sub.add_parser("reproduce", help="run the paper's cases and write REPORT.md")
+
+def reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="reproduce", help="output folder")
     p.add_argument(
         "--resume", action="store_true", help="complete a reproduction in --out cut short"
     )
 
-    p = sub.add_parser("layout", help="write the Foxglove layout file")
+
+def layout_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, help="FILE.json")
     p.add_argument(
         "--kind",
@@ -219,15 +258,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="paper: the paper's questions (default); realism: slip, attitude, payload, motors",
     )
 
-    p = sub.add_parser("model", help="write the robot's MJCF")
+
+def model_arguments(p: argparse.ArgumentParser) -> None:
     _add_set(p)
     p.add_argument("--caster", choices=("ball", "swivel"), default=None)
     p.add_argument("--wheel", choices=("ideal", "wide"), default=None)
     p.add_argument("-o", "--output", required=True, help="FILE.xml")
 
-    p = sub.add_parser(
-        "stress", help="every built-in controller over graded severities of each physical effect"
-    )
+
+def stress_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario", nargs="?", default="paper-disturbance", help="scenario (default: paper case i)"
     )
@@ -254,6 +293,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="complete the stress run in --out")
     _add_max_runs(p, "a stress run (effects x controllers x severities)")
 
-    p = sub.add_parser("scenarios", help="list bundled scenarios and controllers")
+
+def scenarios_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--show", metavar="NAME", help="print a scenario fully resolved (TOML)")
-    return parser

@@ -17,7 +17,8 @@ What each page is made from:
 - docs/reference/scenarios.md: the bundled scenarios (``wmr_mujoco/scenarios/*.toml``) and
   the built-in controllers;
 - docs/reference/cli.md, and the block of README.md between its ``commands`` marks: the
-  ``wmr`` argument parser (``wmr_mujoco.cli.build_parser``), walked.
+  ``wmr`` argument parser (``wmr_mujoco.cli.build_parser``), walked, and the exit codes
+  (``wmr_mujoco.exit_codes.MEANINGS``).
 
 Each reading of a declaration is one small function, so that a change of the declarations
 changes one function here. ``tests/unit/test_docs_pages.py`` runs this script into a
@@ -492,12 +493,20 @@ def cli_page() -> str:
             ("argument", "default", "meaning"),
             ((_argument(a), _default(a), a.help or "") for a in _actions(p)),
         )
+    from wmr_mujoco.exit_codes import MEANINGS
+
+    body += section(
+        "Exit codes",
+        "One handler ends every command, so scripts can trust the code (`wmr_mujoco.exit_codes`):",
+        ("code", "meaning"),
+        ((str(code), meaning) for code, meaning in MEANINGS.items()),
+    )
     intro = (
         f"{parser.description} Every command and option of `wmr`, read from its argument "
         "parser; `wmr COMMAND --help` prints the same. `--set KEY=VALUE` means the same "
         "wherever it appears: a dotted scenario key ([keys.md](keys.md)) and a TOML value, "
-        "applied on top of the scenario file before validation. The exit codes are in the "
-        "[README](../../README.md#exit-codes) and explained in "
+        "applied on top of the scenario file before validation. The exit codes are "
+        "[below](#exit-codes) and explained in "
         "[interfaces.md](../interfaces.md#exit-codes-and-failures)."
     )
     return page("Command line", intro, body)

@@ -1,8 +1,23 @@
-"""Exit codes of ``wmr`` and the exception for bad input."""
+"""Exit codes of ``wmr`` (:mod:`wmr_mujoco.exit_codes`) and the exception for bad input."""
 
 from __future__ import annotations
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+from wmr_mujoco.exit_codes import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+)
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_FAILED",
+    "EXIT_INTERNAL",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "UserError",
+]
 
 
 class UserError(Exception):

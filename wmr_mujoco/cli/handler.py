@@ -1,15 +1,6 @@
 """The one top-level handler of ``wmr``: runs a command and maps every ending to an exit code.
 
-=====  ===================================================================================
-code   meaning
-=====  ===================================================================================
-0      success
-1      a run diverged (``wmr batch``: the batch completed with ``error`` runs)
-2      bad input, or an output that cannot be written: one line naming the key, file or
-       folder, and why
-3      internal error: one line, and the path of a file holding the traceback
-130    interrupted (Ctrl-C, SIGTERM, SIGHUP): what was written so far is kept
-=====  ===================================================================================
+The codes and their meanings are :data:`wmr_mujoco.exit_codes.MEANINGS`.
 
 Nothing else prints a traceback: every exception ends here.
 """

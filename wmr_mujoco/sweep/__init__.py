@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco.config import Scenario, ScenarioError, load
+from wmr_mujoco.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from wmr_mujoco.interrupts import usable_cpus
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.outputs import default_out_dir, prepare_dir
@@ -62,8 +63,6 @@ from wmr_mujoco.sweep.plan import (
 )
 from wmr_mujoco.sweep.report import write_outputs
 from wmr_mujoco.sweep.store import ResultStore, RunResult, StoreError
-
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 LocalExecutor = Literal["auto", "inline", "pool"]
 

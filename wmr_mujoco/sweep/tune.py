@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from wmr_mujoco.config import ScenarioError
+from wmr_mujoco.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from wmr_mujoco.interrupts import deferred_interrupts
 from wmr_mujoco.outputs import default_out_dir, made_whole
 from wmr_mujoco.sweep import choose_executor, tune_report, usable_cpus
@@ -63,7 +64,6 @@ from wmr_mujoco.sweep.study import (
     study_names,
 )
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 OPTUNA_MISSING = "wmr tune needs Optuna: pip install 'wmr-mujoco[tune]'"
 
 __all__ = [

@@ -6,15 +6,15 @@
 from __future__ import annotations
 
 from wmr_mujoco.cli.commands import build_parser
-from wmr_mujoco.cli.errors import (
+from wmr_mujoco.cli.errors import UserError
+from wmr_mujoco.cli.handler import main
+from wmr_mujoco.exit_codes import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     EXIT_OK,
-    UserError,
 )
-from wmr_mujoco.cli.handler import main
 
 __all__ = [
     "EXIT_BAD_INPUT",

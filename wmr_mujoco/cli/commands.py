@@ -15,8 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from wmr_mujoco.cli import parser
-from wmr_mujoco.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, UserError
+from wmr_mujoco.cli.errors import UserError
 from wmr_mujoco.cli.parser import Command
+from wmr_mujoco.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 
 
 def _fmt(v: Any) -> str:

@@ -1,23 +1,6 @@
-"""Exit codes of ``wmr`` (:mod:`wmr_mujoco.exit_codes`) and the exception for bad input."""
+"""The exception for bad input (the exit codes: :mod:`wmr_mujoco.exit_codes`)."""
 
 from __future__ import annotations
-
-from wmr_mujoco.exit_codes import (
-    EXIT_BAD_INPUT,
-    EXIT_FAILED,
-    EXIT_INTERNAL,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-)
-
-__all__ = [
-    "EXIT_BAD_INPUT",
-    "EXIT_FAILED",
-    "EXIT_INTERNAL",
-    "EXIT_INTERRUPTED",
-    "EXIT_OK",
-    "UserError",
-]
 
 
 class UserError(Exception):

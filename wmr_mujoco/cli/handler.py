@@ -27,13 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from wmr_mujoco.cli.commands import COMMANDS, REGISTRY, build_parser
-from wmr_mujoco.cli.errors import (
-    EXIT_BAD_INPUT,
-    EXIT_INTERNAL,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    UserError,
-)
+from wmr_mujoco.cli.errors import UserError
+from wmr_mujoco.exit_codes import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
 from wmr_mujoco.interrupts import (
     HELD,
     begin_process,

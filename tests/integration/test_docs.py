@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from wmr_mujoco.cli import errors
+from wmr_mujoco import exit_codes
 
 ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "README.md").read_text("utf-8")
@@ -41,8 +41,8 @@ def test_quickstart_has_exactly_two_commands_and_ci_runs_the_second():
 
 
 def test_the_readme_lists_exactly_the_exit_codes_of_the_command():
-    """Every ``EXIT_*`` code of ``wmr_mujoco.cli.errors`` has a row, and no other code does."""
-    codes = {v for k, v in vars(errors).items() if k.startswith("EXIT_")}
+    """Every code of ``wmr_mujoco.exit_codes`` has a row, and no other code does."""
+    codes = {v for k, v in vars(exit_codes).items() if k.startswith("EXIT_")}
     rows = {int(c) for c in re.findall(r"^\| (\d+) \|", section(README, "Exit codes"), re.M)}
     assert rows == codes, (sorted(rows - codes), sorted(codes - rows))
 

@@ -40,6 +40,14 @@ BEHAVIOURS = {
     "factory_exits": "the factory calls sys.exit(3)",
 }
 
+#: The compiled plugins (a configuration, a state and a step function the loop compiles).
+COMPILED = {
+    "c_raises": "its step function raises ValueError at step FAIL_AT",
+    "c_three": "its step function returns a torque of three entries",
+    "c_python": "its step function imports a module (numba cannot compile it)",
+    "c_state": "its step function returns a state of another type",
+}
+
 PLUGIN = '''
 """Controllers that misbehave on purpose, one entry point each (tests/hostile_helpers.py)."""
 import math
@@ -107,6 +115,72 @@ def _factory(how):
 
 for _how in {names!r}:
     globals()[_how] = _factory(_how)
+
+
+# ---- compiled plugins: one configuration type (and step function) each
+from typing import NamedTuple
+
+from wmr_mujoco.control import StepController, control_step
+
+
+class CState(NamedTuple):
+    k: float
+
+
+def _out(tau):
+    z = (0.0, 0.0)
+    return ControlOutput(tau, z, tau, z, (0.0, 0.0, 0.0), z, z, z, 0.0, z)
+
+
+class CRaises(NamedTuple):
+    at: float
+
+
+@control_step.register
+def _c_raises(cfg: CRaises, state, dt, t, pose, v, ref):
+    if state.k >= cfg.at:
+        raise ValueError("the compiled plugin broke")
+    return _out((0.0, 0.0)), CState(state.k + 1.0)
+
+
+class CThree(NamedTuple):
+    at: float
+
+
+@control_step.register
+def _c_three(cfg: CThree, state, dt, t, pose, v, ref):
+    return _out((0.0, 0.0, 1.0)), CState(state.k + 1.0)
+
+
+class CPython(NamedTuple):
+    at: float
+
+
+@control_step.register
+def _c_python(cfg: CPython, state, dt, t, pose, v, ref):
+    import json
+    return _out((float(len(json.dumps([1]))), 0.0)), CState(state.k + 1.0)
+
+
+class CStateCfg(NamedTuple):
+    at: float
+
+
+@control_step.register
+def _c_state(cfg: CStateCfg, state, dt, t, pose, v, ref):
+    return _out((0.0, 0.0)), (state.k, 1.0)
+
+
+def _compiled(name, cfg_type):
+    def make(spec):
+        return StepController(name, cfg_type(float(FAIL_AT)), lambda cfg: CState(0.0))
+    return make
+
+
+c_raises = _compiled("c_raises", CRaises)
+c_three = _compiled("c_three", CThree)
+c_python = _compiled("c_python", CPython)
+c_state = _compiled("c_state", CStateCfg)
 '''
 
 PYPROJECT = """
@@ -134,7 +208,7 @@ def install_hostile_plugin(src: Path, target: Path) -> Path:
     (src / "wmr_hostile_plugin.py").write_text(
         textwrap.dedent(PLUGIN.format(fail_at=FAIL_AT, names=names))
     )
-    eps = "\n".join(f'{n} = "wmr_hostile_plugin:{n}"' for n in names)
+    eps = "\n".join(f'{n} = "wmr_hostile_plugin:{n}"' for n in (*names, *COMPILED))
     (src / "pyproject.toml").write_text(PYPROJECT.format(entry_points=eps))
     cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
            str(target), str(src)]  # fmt: skip

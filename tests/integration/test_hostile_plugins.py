@@ -46,6 +46,8 @@ def step_messages(log: Path) -> int:
     return sum(summary.statistics.channel_message_counts.get(c, 0) for c in ids)
 
 
+BROKE = "its step function raised ValueError: the compiled plugin broke"
+
 RUN = ["run", "paper-nominal", "--set", "sim.duration=0.5", "--no-plots"]
 
 
@@ -79,6 +81,40 @@ def test_a_plugin_failing_mid_run_ends_it_as_failed_keeping_the_steps_before(
     assert summary["duration_s"] == pytest.approx(step * 1e-3)
     assert step_messages(out / "run.mcap") == step  # the log is whole and indexed
     assert "FAILED: controller plugin" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("plugin", "duration", "step", "why"),
+    [
+        # 0.5 s steps interpreted (a short run), 7 s compiled: the same line either way
+        ("c_raises", 0.5, FAIL_AT, BROKE),
+        ("c_raises", 7.0, FAIL_AT, BROKE),
+        ("c_three", 7.0, 0, "its step function's output: tau has 3 entries, not 2"),
+        ("c_state", 0.5, 0, "its step function returned a state a tuple (0.0, 1.0), not a CState"),
+        ("c_python", 7.0, 0, "its step function does not compile with the step loop "
+                             "(UnsupportedBytecodeError: Use of unsupported opcode (IMPORT_NAME)"),
+    ],
+)  # fmt: skip
+def test_a_compiled_plugin_failing_ends_its_run_as_failed_naming_it_and_the_step(
+    plugin: str,
+    duration: float,
+    step: int,
+    why: str,
+    plugin_env: dict[str, str],
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "run"
+    proc = wmr(plugin_env, "run", "paper-nominal", "--set", f"sim.duration={duration}",
+               "--no-plots", "--set", f"controller.type={plugin}", "--out", str(out))  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    (line,) = proc.stderr.strip().splitlines()
+    head = f"controller plugin {plugin!r} failed at control step {step} (t = {step * 1e-3:.6g} s)"
+    assert line.startswith(f"wmr run: {head}: {why}"), line
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is True and summary["plugin_failure"].startswith(head)
+    assert summary["duration_s"] == pytest.approx(step * 1e-3)
+    assert step_messages(out / "run.mcap") == step  # the steps before it, logged
 
 
 @pytest.mark.parametrize(

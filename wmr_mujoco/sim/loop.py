@@ -102,6 +102,24 @@ class LoopState(NamedTuple):
     controller: Any
 
 
+def shaped(out: ControlOutput) -> ControlOutput:
+    """``out`` with each field unpacked to its size: a compiled plugin's output of another
+    shape (a torque of three entries) fails to compile, naming the field, instead of
+    running with entries dropped; a controller of the right shape compiles to nothing."""
+    tau_r, tau_l = out.tau
+    eq_r, eq_l = out.tau_eq
+    fb_r, fb_l = out.tau_fb
+    comp_r, comp_l = out.tau_comp
+    e1, e2, e3 = out.e
+    vu, vw = out.v_star
+    au, aw = out.v_star_dot
+    s1, s2 = out.s
+    est_r, est_l = out.tau_d_hat
+    return ControlOutput((tau_r, tau_l), (eq_r, eq_l), (fb_r, fb_l), (comp_r, comp_l),
+                         (e1, e2, e3), (vu, vw), (au, aw), (s1, s2), float(out.d_hat),
+                         (est_r, est_l))  # fmt: skip
+
+
 def control_period(
     plant: Any,
     sensor: Sensor,
@@ -128,6 +146,7 @@ def control_period(
     enc, counts = encoders(sensor.encoders, state.encoders, angle, speed, dt)
     pose, v = sense(sensor, k, reading.x, reading.y, reading.phi, reading.u, reading.w, enc, noise)
     out, adaptive = control_step(controller, state.controller, dt, t, pose, v, ref)
+    out = shaped(out)
     estimate = (enc.omega_r, enc.omega_l)
     act, currents = motor_step(motor, state.currents, out.tau, estimate, speed, dt)
     write_row(row, t, reading, pose, v, ref, out, tau_d_r, tau_d_l, act, enc)

@@ -27,6 +27,7 @@ ends as failed at that step, the steps before it kept, the line in its summary a
 from __future__ import annotations
 
 import math
+import re
 import time as _time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
@@ -36,8 +37,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wmr_mujoco.control.guard import PluginFailure
-from wmr_mujoco.control.protocol import Controller, StepController
+from wmr_mujoco.control.guard import PluginFailure, checked_output, describe, raised
+from wmr_mujoco.control.protocol import Controller, StepController, control_step
 from wmr_mujoco.disturbances import Disturbance, table, table_block
 from wmr_mujoco.interrupts import held_interrupts, pass_on
 from wmr_mujoco.names import PlantName
@@ -55,6 +56,9 @@ Array = NDArray[np.float64]
 
 CHUNK = 1000
 """Control steps per call of the step loop (bounds the latency of Ctrl-C and of the log)."""
+
+_T = COLUMNS["t"].start
+"""The column of a row's time."""
 
 
 @dataclass(frozen=True)
@@ -163,6 +167,7 @@ class Member:
                 f"sim.dt = {options.dt} differs from the plant's timestep {plant.timestep}"
             )
         self.plant, self.controller, self.options = plant, controller, options
+        self.reference = reference
         self.recorders = tuple(recorders)
         self.substeps = options.substeps()
         self.n_steps = options.n_steps()
@@ -315,12 +320,15 @@ class _Group:
             first.substeps, first.options.control_dt, first.options.dt,
         )  # fmt: skip
         self.compiled = first.compiled
+        self.plugin: str | None = None  # a compiled plugin's name: untrusted code in the loop
         self.setups = [m.setup() for m in members]
         if self.compiled:
             self.mj_step: Any = kernel.mj_step_function()
             self.steps: Callable[..., Any] = kernel.chunk_loop(first.controller.modules)  # type: ignore[attr-defined]
         else:
             self.mj_step, self.steps = first.plant.python_step, run_chunk
+        if isinstance(first.controller, StepController) and first.controller.modules:
+            self.plugin = first.controller.name
         g = len(members)
         self.refs = np.empty((g, CHUNK, 7))
         self.tau_ds = np.empty((g, CHUNK * self.substeps, 2))
@@ -356,14 +364,54 @@ class _Group:
             if self.active[i]:
                 t0 = _time.perf_counter()
                 args = self.arguments(i)
+                rows = args[-1]
+                if self.plugin is not None:
+                    rows[:, _T] = np.nan  # a row the chunk wrote has its time
                 try:
                     done, code, state = self.steps(*args)
                 except PluginFailure as exc:  # the run ends as failed; its steps before stay
-                    m = self.members[i]
-                    m.failed = exc
-                    done, code, state = min(max(exc.step - m.k, 0), len(args[-1])), Stop.OK, m.state
-                    accumulate(self.setups[i].metrics, args[-1][:done])
+                    done = self._failed(i, exc, rows)
+                    code, state = Stop.OK, self.members[i].state
+                except Exception as exc:
+                    if self.plugin is None:  # the package's own loop: a bug
+                        raise
+                    # A compiled plugin's step function raised: at the first row not written.
+                    written = np.isfinite(rows[:, _T])
+                    j = int(np.argmin(written)) if not written.all() else len(rows)
+                    k = self.members[i].k + j
+                    failure = PluginFailure(self.plugin, k, k * self.control_dt,
+                                            f"its step function {raised(exc)}")  # fmt: skip
+                    done = self._failed(i, failure, rows)
+                    code, state = Stop.OK, self.members[i].state
                 self.outcomes.append((done, code, state, _time.perf_counter() - t0))
+
+    def _failed(self, i: int, exc: PluginFailure, rows: Array) -> int:
+        """Member ``i`` ends as failed at ``exc.step``: the rows before it, and their
+        metrics, stay."""
+        m = self.members[i]
+        m.failed = exc
+        done = min(max(exc.step - m.k, 0), len(rows))
+        accumulate(self.setups[i].metrics, rows[:done])
+        return done
+
+    def specialise(self) -> None:
+        """Load (or compile) the loop for this group's types, untimed. A compiled plugin's
+        step function is first called once as Python on the first step's inputs
+        (:func:`_probe`); one whose output is not a :class:`ControlOutput` of the right
+        shapes, or that numba cannot compile, fails every member at its first step."""
+        self.prepare()
+        why = _probe(self.members[0]) if self.plugin is not None else None
+        if why is None and self.compiled:
+            try:
+                self.steps = kernel.specialised(self.steps, *self.arguments(0))
+            except Exception as exc:
+                if self.plugin is None:
+                    raise
+                why = f"its step function does not compile with the step loop ({_numba(exc)})"
+        if why is not None:
+            assert self.plugin is not None
+            for m in self.members:
+                m.failed = PluginFailure(self.plugin, 0, 0.0, why)
 
     def take(self) -> int:
         """This thread: hand each member its chunk; the steps taken."""
@@ -374,6 +422,44 @@ class _Group:
             steps += int(done)
         self.k0 = -1
         return steps
+
+
+def _probe(m: Member) -> str | None:
+    """What is wrong with member ``m``'s compiled plugin, called once as Python on the first
+    step's inputs (its initial state, ``pose0``, ``v0``, the reference at 0), or ``None``."""
+    ctrl = m.controller
+    assert isinstance(ctrl, StepController)
+    ref = sample_row(m.reference, 0.0)
+    before = ctrl.state if m.state.controller is None else m.state.controller
+    try:
+        out, state = control_step(ctrl.config, before, m.options.control_dt, 0.0,
+                                  m.options.pose0, m.options.v0, ref)  # fmt: skip
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        return f"its step function {raised(exc)}"
+    try:
+        checked_output(out)
+    except ValueError as exc:
+        return f"its step function's output: {exc}"
+    if type(state) is not type(before):
+        return (f"its step function returned a state {describe(state)}, not a "
+                f"{type(before).__name__}")  # fmt: skip
+    return None
+
+
+_NUMBA_NOISE = ("During", "File ", "raised from", "def ", "<source", "^", "There are", "- Of",
+                "Overload in", "With argument", "Rejected as", "TypingError", "No implementation",
+                ">>>", "Failed in", "running with")  # fmt: skip
+
+
+def _numba(exc: Exception) -> str:
+    """numba's error in one line: its innermost reason (its message nests every caller)."""
+    lines = [ln.strip() for ln in re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).splitlines()]
+    useful = [ln for ln in lines if ln and not ln.startswith(_NUMBA_NOISE)]
+    text = useful[-1] if useful else (lines[0] if lines else "")
+    text = text if len(text) <= 200 else text[:196] + " ..."
+    return f"{type(exc).__name__}: {text}"
 
 
 def simulate_population(
@@ -403,9 +489,8 @@ def simulate_population(
     with held_interrupts() as interrupt:
         try:
             for g in groups:  # load (or compile) the loop, untimed
-                if g.compiled:
-                    g.prepare()
-                    g.steps = kernel.specialised(g.steps, *g.arguments(0))
+                if g.compiled or g.plugin is not None:
+                    g.specialise()
             stop = _run_groups(groups, threads, interrupt, bar)
         finally:
             if bar is not None:

@@ -34,7 +34,7 @@ def count() -> None:
         seen.append((dispatcher, signature))
         return original(dispatcher, *args)
 
-    kernel.specialised = spy  # type: ignore[assignment]
+    kernel.specialised = spy
     scn = config.load("paper-disturbance", ["sim.duration=0.01"])
     runner.run(scn, log=False, progress=False, compiled=True)
     dispatcher, signature = seen[0]

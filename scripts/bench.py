@@ -40,7 +40,9 @@ the raw measures, from which ``docs/performance.md`` is rendered. The rows:
 
 Every time is the median of ``--reps`` repetitions (whole commands of half as many). Times
 are per physics step (here one control step = one physics step). Nothing here asserts a
-time: this script reports.
+time: this script reports. The fresh processes and whole commands run as an installed
+package does, with their bytecode cached (:data:`COMMAND_ENV`: an untimed first command
+writes it, where the environment would otherwise forbid it).
 """
 
 from __future__ import annotations
@@ -60,7 +62,12 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from bench_population import plugin_against_builtin, population_in_process, tune_rate
+from bench_population import (
+    COMMAND_ENV,
+    plugin_against_builtin,
+    population_in_process,
+    tune_rate,
+)
 
 from wmr_mujoco.interrupts import usable_cpus
 
@@ -164,7 +171,8 @@ def loop_without_physics(duration: float, reps: int) -> float:
     controller, sensor, row, divergence check, metrics and chunking. The plant never moves,
     so the controller sees a constant state; its arithmetic does not depend on it."""
     args = [sys.executable, "-c", _NO_PHYSICS, str(duration), str(reps)]
-    out = subprocess.run(args, capture_output=True, text=True, check=True, timeout=600)
+    out = subprocess.run(args, capture_output=True, text=True, check=True, timeout=600,
+                         env=COMMAND_ENV)  # fmt: skip
     return float(out.stdout.split()[-1])
 
 
@@ -238,7 +246,8 @@ def fresh_process_logged(duration: float) -> float:
 
     def run(d: float, log: bool) -> float:
         args = [sys.executable, "-c", _FRESH_RUN, str(d), "1" if log else "0"]
-        out = subprocess.run(args, capture_output=True, text=True, check=True, timeout=600)
+        out = subprocess.run(args, capture_output=True, text=True, check=True, timeout=600,
+                             env=COMMAND_ENV)  # fmt: skip
         return float(out.stdout.split()[-1])
 
     return (run(duration, True) - run(0.001, False)) / round(duration * 1000)
@@ -358,7 +367,7 @@ def whole_batch(vary: list[str], duration: float, workers: int) -> tuple[float, 
                 "--workers", str(workers), "--out", str(Path(tmp) / "b")]  # fmt: skip
         t0 = time.perf_counter()
         proc = subprocess.run(argv, capture_output=True, text=True, timeout=3600, cwd=tmp,
-                              check=False)  # fmt: skip
+                              check=False, env=COMMAND_ENV)  # fmt: skip
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             raise RuntimeError(f"wmr batch failed ({proc.returncode}): {proc.stderr}")
@@ -389,7 +398,7 @@ hwm = next(l for l in open("/proc/self/status") if l.startswith("VmHWM")).split(
 print(hwm, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=3600).stdout.split()  # fmt: skip
+                         check=True, timeout=3600, env=COMMAND_ENV).stdout.split()  # fmt: skip
     return {"run_mib": int(out[-2]) / 1024, "writer_mib": int(out[-1]) / 1024}
 
 

@@ -28,6 +28,12 @@ ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = ROOT / "docs" / "examples" / "compiled_plugin"
 
 
+COMMAND_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+"""The environment of the fresh processes: ``PYTHONDONTWRITEBYTECODE`` dropped, so that a
+command imports the package from cached bytecode as a user's installed copy does, instead
+of compiling every module's source each time."""
+
+
 def _rss_mib() -> float:
     with open("/proc/self/status") as f:
         line = next(x for x in f if x.startswith("VmRSS"))
@@ -137,7 +143,7 @@ def tune_rate(workers: int) -> dict[str, Any]:
                 "--out", str(Path(tmp) / "t")]  # fmt: skip
         t0 = time.perf_counter()
         proc = subprocess.run(argv, capture_output=True, text=True, timeout=3600, cwd=tmp,
-                              check=False, env={**os.environ})  # fmt: skip
+                              check=False, env=COMMAND_ENV)  # fmt: skip
         wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"wmr tune failed ({proc.returncode}): {proc.stderr[-2000:]}")

@@ -345,11 +345,28 @@ def chunk_loop(modules: frozenset[str] = frozenset()) -> Any:
     return compiled(loop.run_chunk, modules)
 
 
-def type_of(*values: Any) -> tuple[Any, ...]:
-    """numba's types of ``values``: what a compiled call specialises on."""
+def type_key(*values: Any) -> tuple[Any, ...]:
+    """A key that tells apart whatever numba's types of ``values`` tell apart (what a
+    compiled call specialises on), at a fraction of ``numba.typeof``'s cost: the Python
+    type of each scalar, a tuple's class and items, an array's dtype, dimensions and the
+    flags numba's array type reads. Values that agree on it have the same numba types; it
+    may tell apart a few that numba would not (a population then makes two calls, not one).
+    """
+    return tuple(_type_key(v) for v in values)
+
+
+def _type_key(v: Any) -> Any:
+    t = type(v)
+    if t is float or t is int or t is bool:
+        return t
+    if t is np.ndarray:
+        f = v.flags
+        return (t, v.dtype.str, v.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    if isinstance(v, tuple):
+        return (t, tuple(_type_key(x) for x in v))
     import numba
 
-    return tuple(numba.typeof(v) for v in values)
+    return (t, numba.typeof(v))
 
 
 def reference_sampler() -> Any:

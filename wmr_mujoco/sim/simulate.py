@@ -228,7 +228,7 @@ class Member:
         timing = (self.substeps, self.options.control_dt, self.options.dt)
         if not self.compiled:
             return ("interpreted", id(self), *timing)
-        types = kernel.type_of(*self.setup(), self.state)
+        types = kernel.type_key(*self.setup(), self.state)
         return (types, *timing, self.controller.modules)  # type: ignore[attr-defined]
 
     def chunk(self) -> tuple[int, int]:

@@ -252,69 +252,27 @@ def signals_page() -> str:
 
 
 # --------------------------------------------------------------------------- metrics
-def metric_declarations() -> dict[str, tuple[str, str, str]]:
-    """Each key of ``summary.json``: ``(unit, components, meaning)``.
+def _docs_link(text: str) -> str:
+    """A meaning written for ``docs/`` with its links made relative to ``docs/reference/``."""
+    return re.sub(r"\]\((?!https?:|\.\./|#)", "](../", text)
 
-    The one place these meanings are written; :func:`metrics_page` checks them against the
-    keys a real run writes, so a metric added to the code without a line here (or a line
-    left for a metric that is gone) stops the generator.
-    """
-    wheels, vel = "[right, left]", "{u, w}"
-    thresholds = "`slip_thresholds`"
-    return {
-        "scenario": ("", "", "the scenario's name"),
-        "plant": ("", "", "`mujoco` or `analytic`"),
-        "duration_s": ("s", "", "simulated time actually run: shorter than planned if the run "
-                       "diverged or was interrupted"),
-        "diverged": ("", "", "whether the run stopped early: a non-finite state or torque, a "
-                     "MuJoCo warning, or a bound exceeded (`sim.max_position_error`, "
-                     "`sim.max_torque`)"),
-        "divergence_reason": ("", "", "why, in words (`null` otherwise)"),
-        "interrupted": ("", "", "whether the run was cut short by Ctrl-C or a signal"),
-        "position_error_rms_m": ("m", "", "RMS position error over the whole run"),
-        "position_error_rms_last10s_m": ("m", "", "RMS position error over the last 10 s"),
-        "heading_error_rms_last10s_rad": ("rad", "", "RMS of `phi_r - phi`, wrapped to "
-                                          "`[-pi, pi)`, over the last 10 s"),
-        "velocity_error_rms": ("m/s, rad/s", vel, "RMS of `v* - v` over the whole run"),
-        "tau_d_hat_error_rms_last10s_Nm": ("N m", wheels, "RMS of `tau_d - tau_d_hat` over the "
-                                           "last 10 s"),
-        "d_hat_final_m": ("m", "", "`d_hat` at the end of the run"),
-        "torque_peak_Nm": ("N m", wheels, "largest `abs(tau)` of the run"),
-        "chattering_index": ("N m", wheels, "mean `abs(tau(k) - tau(k-1))` per control step"),
-        "slip_ratio_rms": ("1", wheels, "RMS of each wheel's longitudinal slip ratio (0 on the "
-                           "analytic plant)"),
-        "slip_ratio_peak": ("1", wheels, "largest `abs` of each wheel's slip ratio"),
-        "slip_ratio_time_above_s": ("s", wheels, "time each wheel's `abs(slip ratio)` exceeds "
-                                    f"the ratio of {thresholds}"),
-        "lateral_slip_rms_m_s": ("m/s", "", "RMS of the lateral slip velocity at the wheel "
-                                 "contacts"),
-        "lateral_slip_peak_m_s": ("m/s", "", "its largest `abs`"),
-        "lateral_slip_time_above_s": ("s", "", f"time it exceeds the velocity of {thresholds}"),
-        "constraint_residual_rms_m_s": ("m/s", "", "RMS of the nonholonomic constraint's "
-                                        "residual, the lateral velocity of P0"),
-        "constraint_residual_peak_m_s": ("m/s", "", "its largest `abs`"),
-        "constraint_residual_time_above_s": ("s", "", "time it exceeds the velocity of "
-                                             f"{thresholds}"),
-        "slip_thresholds": ("1, m/s", "{ratio, velocity_m_s}", "the thresholds of the times "
-                            "above"),
-        "d_true_final_m": ("m", "", "the true `d` at the end (a payload changes it; compare "
-                           "with `d_hat_final_m`)"),
-        "m_true_final_kg": ("kg", "", "the true `m` at the end"),
-        "motor_current_peak_A": ("A", wheels, "largest `abs` of each motor's current (0 "
-                                 "without motors)"),
-        "wall_time_s": ("s", "", "wall-clock time of the simulation; depends on the machine"),
-        "real_time_factor": ("1", "", "simulated time over wall-clock time"),
-    }  # fmt: skip
+
+def metric_declarations() -> dict[str, tuple[str, str, str]]:
+    """Each key of ``summary.json`` every run writes: ``(unit, components, meaning)``, from
+    their one declaration (:mod:`wmr_mujoco.sim.summary`); :func:`metrics_page` checks them
+    against the keys a real run writes."""
+    from wmr_mujoco.sim.summary import SPECS, rows_for_docs
+
+    return {k: (unit, comps, _docs_link(doc)) for k, unit, comps, doc in rows_for_docs()
+            if SPECS[k].always}  # fmt: skip
 
 
 def conditional_metric_declarations() -> dict[str, tuple[str, str, str]]:
     """The keys of ``summary.json`` that only some runs write, as :func:`metric_declarations`."""
-    return {
-        "plugin_failure": ("", "", "a run its controller plugin's failure ended: the line "
-                           "naming the plugin, the control step and what it did "
-                           "([robustness.md](../robustness.md#controller-plugins-are-untrusted))"),
-        "log_error": ("", "", "a run whose log could not be written to its end: why"),
-    }  # fmt: skip
+    from wmr_mujoco.sim.summary import SPECS, rows_for_docs
+
+    return {k: (unit, comps, _docs_link(doc)) for k, unit, comps, doc in rows_for_docs()
+            if not SPECS[k].always}  # fmt: skip
 
 
 def summary_keys() -> list[str]:
@@ -322,7 +280,7 @@ def summary_keys() -> list[str]:
     from wmr_mujoco import config, runner
 
     scn = config.load("paper-disturbance", ["sim.duration=0.01", "output.log=false"])
-    return list(runner.run(scn, plant="analytic", compiled=False).summary)
+    return list(runner.run(scn, plant="analytic", compiled=False).summary.as_json())
 
 
 def metrics_page() -> str:
@@ -345,10 +303,13 @@ def metrics_page() -> str:
         ((f"`{k}`", *v) for k, v in conditional_metric_declarations().items()),
     )
     intro = (
-        "The keys of a run's `summary.json` (and of `SimResult.summary()` in Python), in the "
-        'order a run writes them. "Position error" is the distance between `Pc` and the '
-        'reference point `(x_r, y_r)`; "last 10 s" is the final 10 s of simulated time (all '
-        "of it for a shorter run); `[right, left]` pairs are lists, `{u, w}` pairs objects. A "
+        "The keys of a run's `summary.json`, in the order a run writes them (in Python a "
+        "run's `summary` is a frozen `wmr_mujoco.sim.summary.RunSummary`, its `metrics` a "
+        '`Metrics`, where each key is declared once; `as_json()` gives this file). "Position '
+        'error" is the distance between `Pc` and the reference point `(x_r, y_r)`; "last 10 s" '
+        "is the final 10 s of simulated time (all of it for a shorter run); `[right, left]` "
+        "pairs are lists, `{u, w}` and the per-event `{start, release, collision, patch}` "
+        "objects (an event's window runs to the next event or the end). A "
         "non-finite value is written as `null`. A batch's `results.csv` flattens the pairs to "
         "columns `_right`, `_left`, `_u`, `_w`. The slip metrics are described with their "
         "physics in [physics.md](../physics.md#slip)."

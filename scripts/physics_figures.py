@@ -527,8 +527,8 @@ def validity(out: Path) -> Numbers:
                 "first_exceeded_s": first,
                 "before_mm": 1e3 * float(max(ol["position_error_m"][: max(before - 1, 1)])),
                 "departs_1cm_s": v["closed_loop"]["first_exceeded_s"].get("0.01"),
-                "diverged_s": float(outcome.summary["duration_s"])
-                if outcome.summary["diverged"]
+                "diverged_s": float(outcome.summary.duration_s)
+                if outcome.summary.diverged
                 else None,
             }
             if name == "low":

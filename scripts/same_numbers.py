@@ -95,7 +95,7 @@ def run_case(name: str, sets: list[str], plant: str) -> tuple[dict[str, np.ndarr
     scn = config.load(name, sets)
     outcome = runner.run(scn, None, plant=plant, log=False)
     signals = {k: np.asarray(v) for k, v in outcome.result.signals.items()}
-    summary = {k: v for k, v in outcome.summary.items() if k not in TIMING}
+    summary = {k: v for k, v in outcome.summary.as_json().items() if k not in TIMING}
     return signals, summary
 
 

@@ -25,9 +25,10 @@ from pathlib import Path
 from typing import Any
 
 from wmr_mujoco import config
+from wmr_mujoco.sim.summary import TIMING_COLUMNS
 from wmr_mujoco.sweep import RunPlan, RunResult
 from wmr_mujoco.sweep.executors import run_job
-from wmr_mujoco.sweep.store import EXECUTION_COLUMNS, TIMING_COLUMNS
+from wmr_mujoco.sweep.store import EXECUTION_COLUMNS
 
 TESTS = Path(__file__).resolve().parent
 WMR = Path(sys.executable).parent / "wmr"

@@ -5,11 +5,12 @@ This is what ``wmr run`` and each batch job call; the Python example in the READ
 
     from wmr_mujoco import config, runner
     outcome = runner.run(config.load("paper-disturbance"), out_dir="runs/example")
-    print(outcome.summary["position_error_rms_last10s_m"])
+    print(outcome.summary.metrics.position_error_rms_last10s_m)
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -44,6 +45,8 @@ from wmr_mujoco.sim import (
     simulate,
     simulate_population,
 )
+from wmr_mujoco.sim.events import Event, scenario_events
+from wmr_mujoco.sim.summary import RunSummary
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,17 @@ class Parts:
     reference: PathReference
     disturbance: Disturbance
     model_xml: str
+    events: tuple[Event, ...] = ()
+
+
+def events_of(
+    scn: Scenario, reference: PathReference, disturbance: Disturbance
+) -> tuple[Event, ...]:
+    """The scenario's events after the start (:func:`~wmr_mujoco.sim.events.scenario_events`)."""
+    ph = scn.physics
+    return scenario_events(duration=scn.sim.duration, control_dt=scn.sim.control_dt,
+                           disturbance=disturbance, payload=ph.payload,
+                           regions=ph.ground.regions, reference=reference)  # fmt: skip
 
 
 def build_disturbance(scn: Scenario) -> Disturbance:
@@ -98,7 +112,9 @@ def build(scn: Scenario, *, plant: str | None = None) -> Parts:
     else:
         raise ValueError(f"--plant: expected mujoco or analytic, got {kind!r}")
     reference = reference_for(scn)
-    return Parts(the_plant, make_controller(scn.controller), reference, build_disturbance(scn), xml)
+    disturbance = build_disturbance(scn)
+    return Parts(the_plant, make_controller(scn.controller), reference, disturbance, xml,
+                 events_of(scn, reference, disturbance))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -106,7 +122,7 @@ class RunOutcome:
     """What :func:`run` produced."""
 
     result: SimResult
-    summary: dict[str, Any]
+    summary: RunSummary
     out_dir: Path | None
     files: list[Path]
 
@@ -247,6 +263,7 @@ def run(
                     recorders=recorders,
                     progress=progress,
                     compiled=compiled,
+                    events=parts.events,
                 )
                 log_error = result.recorder_error
         except RecorderError as exc:  # opening or closing the log: not the run's fault
@@ -255,7 +272,7 @@ def run(
             log_error = log_error or exc
         summary = _summary(scn, result, log_error)
         if out is not None:
-            write_json(out / "summary.json", summary)
+            write_json(out / "summary.json", summary.as_json())
             files.append(out / "summary.json")
     if log_error is not None:
         raise log_error
@@ -324,7 +341,8 @@ def run_population(
                         files[i].append(out / "run.mcap")
                 members[i] = Member(parts.plant, parts.controller, parts.reference,
                                     parts.disturbance, scn.sim, recorders=recorders,
-                                    compiled=compiled, keep_signals=keep_signals)  # fmt: skip
+                                    compiled=compiled, keep_signals=keep_signals,
+                                    events=parts.events)  # fmt: skip
             except Exception as exc:
                 outcomes[i] = exc
         results = simulate_population(list(members.values()), threads=threads, progress=progress)
@@ -332,7 +350,7 @@ def run_population(
         scn, out = scenarios[i], dirs[i]
         summary = _summary(scn, result, result.recorder_error)
         if out is not None:
-            write_json(out / "summary.json", summary)
+            write_json(out / "summary.json", summary.as_json())
             files[i].append(out / "summary.json")
         outcomes[i] = RunOutcome(result, summary, out, files[i])
     late = noted()
@@ -365,9 +383,7 @@ def _log_args(
     }
 
 
-def _summary(scn: Scenario, result: SimResult, log_error: BaseException | None) -> dict[str, Any]:
+def _summary(scn: Scenario, result: SimResult, log_error: BaseException | None) -> RunSummary:
     """``summary.json`` of a run: the scenario's name, the result's summary, a log error."""
-    summary = {"scenario": scn.name, **result.summary}
-    if log_error is not None:
-        summary["log_error"] = str(log_error)
-    return summary
+    return dataclasses.replace(result.summary, scenario=scn.name,
+                               log_error=None if log_error is None else str(log_error))  # fmt: skip

@@ -36,11 +36,12 @@ from sweep_helpers import (
 )
 
 from wmr_mujoco import cli, runner
+from wmr_mujoco.sim.summary import TIMING_COLUMNS
 from wmr_mujoco.sweep import BatchOptions, run_batch
 from wmr_mujoco.sweep.executors import MAX_SOLO_DEATHS, WORKER_DIED
 from wmr_mujoco.sweep.plan import parse_vary, plan_runs
 from wmr_mujoco.sweep.report import PLOT_METRICS
-from wmr_mujoco.sweep.store import METRIC_COLUMNS, TIMING_COLUMNS, flatten_summary
+from wmr_mujoco.sweep.store import METRIC_COLUMNS, flatten_summary
 
 GRID = ["--vary", "robot.m_c=15:45:3", "--vary", "robot.I_c=5.625,25.625"]
 
@@ -150,7 +151,7 @@ def test_batch_rows_equal_single_runs_and_outputs_are_written(
     for i in (0, 5):
         p, r = plans[i], rows[i]
         scn = analytic_base().with_overrides({**p.overrides, "sim.seed": p.seed})
-        want = flatten_summary(runner.run(scn).summary)
+        want = flatten_summary(runner.run(scn).summary.as_json())
         assert (r["robot.m_c"], r["robot.I_c"], r["seed"]) == (
             p.overrides["robot.m_c"], p.overrides["robot.I_c"], p.seed,
         )  # fmt: skip

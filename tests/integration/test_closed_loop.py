@@ -32,6 +32,12 @@ from wmr_mujoco.sim import MujocoControlCallback, SimOptions, SimResult, simulat
 P = RobotParams()
 
 
+def _pos_rms(res: SimResult) -> float:
+    """A run's RMS position error over the whole run (m)."""
+    assert res.summary.metrics is not None
+    return res.summary.metrics.position_error_rms_m
+
+
 def run_analytic(
     spec: ControllerSpec | None = None,
     disturbance=None,
@@ -199,7 +205,7 @@ def test_default_realisation_is_dt_consistent():
     metrics = []
     for dt in (0.5e-3, 1e-3, 2e-3):
         res = run_analytic(disturbance=Sinusoid(), duration=30.0, dt=dt)
-        s = res.summary
+        s = res.summary.as_json()
         assert not s["diverged"]
         metrics.append(
             [
@@ -219,8 +225,7 @@ def test_naive_realisation_diverges_and_the_runner_reports_it():
     assert res.diverged
     assert res.divergence_reason
     assert res.signals.t[-1] < 1.0
-    summary = res.summary
-    assert summary["diverged"] is True
+    assert res.summary.diverged is True
 
 
 @pytest.mark.parametrize("realisation", ["implicit", "drop", "filtered"])
@@ -229,7 +234,7 @@ def test_stable_realisations_agree(realisation):
     res = run_analytic(ControllerSpec(torque=TorqueGains(realisation=realisation)), Sinusoid())
     ref = run_analytic(disturbance=Sinusoid())
     assert not res.diverged
-    assert abs(res.summary["position_error_rms_m"] - ref.summary["position_error_rms_m"]) < 5e-3
+    assert abs(_pos_rms(res) - _pos_rms(ref)) < 5e-3
 
 
 def test_torque_saturation_is_respected():
@@ -290,8 +295,8 @@ def test_control_period_of_several_physics_steps_runs():
     scn = config.load("paper-disturbance", ["sim.duration=10", "sim.control_dt=0.002"])
     slow = runner.run(scn, plant="analytic").result
     assert len(slow) == len(res) // 2
-    assert slow.summary["position_error_rms_m"] == pytest.approx(
-        res.summary["position_error_rms_m"], rel=0.05
+    assert _pos_rms(slow) == pytest.approx(
+        _pos_rms(res), rel=0.05
     )
 
 

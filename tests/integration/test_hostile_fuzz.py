@@ -276,7 +276,7 @@ def test_whatever_a_plugin_does_the_run_ends_as_a_result(output: Any, exc: Any, 
     scn = config.load("paper-nominal", ["sim.duration=0.05", "sim.plant=analytic"])
     parts = runner.build(scn)
     result = simulate(parts.plant, guarded, parts.reference, parts.disturbance, scn.sim)
-    failure = result.summary.get("plugin_failure")
+    failure = result.summary.plugin_failure
     if failure is None:  # what it returned was an output after all: the loop judges it
         assert result.steps == 50 or (result.diverged and result.divergence_reason)
         return

@@ -172,12 +172,12 @@ def test_slip_is_near_zero_on_the_floor_and_large_on_ice_under_the_same_torques(
 
 def test_the_analytic_plant_never_slips_and_mujoco_slips_on_the_ice_patch() -> None:
     scn = config.load("ice-patch", ["sim.duration=25"])
-    mj = runner.run(scn, plant="mujoco").summary
-    an = runner.run(scn, plant="analytic").summary
+    mj = runner.run(scn, plant="mujoco").summary.as_json()
+    an = runner.run(scn, plant="analytic").summary.as_json()
     assert an["slip_ratio_peak"] == [0.0, 0.0] and an["lateral_slip_peak_m_s"] == 0.0
     assert an["constraint_residual_peak_m_s"] == 0.0
     assert max(mj["slip_ratio_time_above_s"]) > 0.1
-    plain = runner.run(scn.with_overrides({"ground.regions": []}), plant="mujoco").summary
+    plain = runner.run(scn.with_overrides({"ground.regions": []}), plant="mujoco").summary.as_json()
     assert max(mj["slip_ratio_time_above_s"]) > 3 * max(plain["slip_ratio_time_above_s"])
 
 

@@ -250,7 +250,7 @@ def test_cli_scenarios_lists_and_shows():
 def test_every_bundled_scenario_runs_briefly_with_a_complete_finite_summary(name, plant):
     scn = config.load(name, ["sim.duration=3"])
     outcome = runner.run(scn, plant=plant)
-    s = outcome.summary
+    s = outcome.summary.as_json()
     assert set(s) >= SUMMARY_KEYS
     assert s["diverged"] is False
     for key in SUMMARY_KEYS - {"scenario", "plant", "divergence_reason", "diverged"}:

@@ -17,10 +17,11 @@ from sweep_helpers import comparable, db_rows
 from tune_helpers import CONSTANT_TOML, SMALL, TRUE_TAU_D, StopAfter
 
 from wmr_mujoco import cli
+from wmr_mujoco.sim.summary import TIMING_COLUMNS
 from wmr_mujoco.sweep import RunPlan, RunResult
 from wmr_mujoco.sweep.executors import execute_pool
 from wmr_mujoco.sweep.space import parse_objective, parse_param, parse_set_spec, plants_over
-from wmr_mujoco.sweep.store import METRIC_COLUMNS, TIMING_COLUMNS, flatten_summary
+from wmr_mujoco.sweep.store import METRIC_COLUMNS, flatten_summary
 from wmr_mujoco.sweep.tune import TUNE_JOB, TuneOptions, make_study, run_tune
 
 optuna = pytest.importorskip("optuna")

@@ -544,17 +544,34 @@ def test_small_batches_run_in_this_process() -> None:
 SUMMARY = {
     "scenario": "paper-uncertain", "plant": "analytic", "duration_s": 2.0, "diverged": False,
     "divergence_reason": None, "interrupted": False, "position_error_rms_m": 0.5,
-    "position_error_rms_last10s_m": 0.25, "heading_error_rms_last10s_rad": 0.1,
+    "position_error_rms_last10s_m": 0.25, "position_error_rms_before_last10s_m": 0.3,
+    "heading_error_rms_last10s_rad": 0.1,
     "velocity_error_rms": {"u": 0.01, "w": 0.02},
     "tau_d_hat_error_rms_last10s_Nm": [1.0, 2.0], "d_hat_final_m": float("nan"),
     "torque_peak_Nm": [30.0, 31.0], "chattering_index": [0.1, 0.2],
     "slip_ratio_rms": [0.0, 0.0], "slip_ratio_peak": [0.0, 0.0],
-    "slip_ratio_time_above_s": [0.0, 0.0], "lateral_slip_rms_m_s": 0.0,
+    "slip_ratio_time_above_s": [0.0, 0.0], "start_up_slip_time_s": [0.0, 0.0],
+    "lateral_slip_rms_m_s": 0.0,
     "lateral_slip_peak_m_s": 0.0, "lateral_slip_time_above_s": 0.0,
     "constraint_residual_rms_m_s": 0.0, "constraint_residual_peak_m_s": 0.0,
     "constraint_residual_time_above_s": 0.0,
     "slip_thresholds": {"ratio": 0.1, "velocity_m_s": 0.01}, "d_true_final_m": 0.3,
-    "m_true_final_kg": 32.0, "motor_current_peak_A": [0.0, 0.0], "wall_time_s": 0.3,
+    "m_true_final_kg": 32.0, "motor_current_peak_A": [0.0, 0.0],
+    "position_error_iae_m_s": 1.0, "position_error_ise_m2_s": 0.5,
+    "position_error_itae_m_s2": 2.0, "heading_error_iae_rad_s": 0.2,
+    "heading_error_ise_rad2_s": 0.02, "heading_error_itae_rad_s2": 0.4,
+    "torque_energy_N2m2_s": 900.0, "absolute_work_J": 12.0,
+    "chattering_frequency_Hz": [41.0, None], "chattering_power_N2m2": [0.01, 0.0],
+    "chattering_cutoff_Hz": 10.0,
+    "position_settling_time_s": {"start": 1.5, "release": None, "collision": None,
+                                 "patch": None},
+    "heading_settling_time_s": {"start": 1.0, "release": None, "collision": None,
+                                "patch": None},
+    "position_overshoot": {"start": 0.1, "release": None, "collision": None, "patch": None},
+    "heading_overshoot": {"start": 0.0, "release": None, "collision": None, "patch": None},
+    "settling_bands": {"position_m": 0.1, "heading_rad": 0.1},
+    "event_times_s": {"start": 0.0, "release": None, "collision": None, "patch": None},
+    "wall_time_s": 0.3,
     "real_time_factor": 6.6,
 }  # fmt: skip
 
@@ -566,6 +583,8 @@ def test_flatten_summary_gives_the_metric_columns() -> None:
     assert flat["tau_d_hat_error_rms_last10s_Nm_left"] == 2.0
     assert flat["diverged"] == 0
     assert flat["d_hat_final_m"] is None  # NaN -> NULL
+    assert flat["position_settling_time_s_start"] == 1.5
+    assert flat["position_settling_time_s_release"] is None
     assert flatten_summary({"x": [1, 2, 3]}) == {"x_0": 1, "x_1": 2, "x_2": 3}
 
 

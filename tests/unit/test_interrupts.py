@@ -33,7 +33,7 @@ def test_an_interrupt_during_set_up_stops_the_run_before_its_first_step() -> Non
         os.kill(os.getpid(), signal.SIGINT)
         result = runner.run(scn, log=False).result
     assert result.interrupted and len(result) == 0
-    assert result.summary["interrupted"] is True
+    assert result.summary.interrupted is True
 
 
 class _CtrlCAt:
@@ -58,7 +58,7 @@ def test_an_interrupt_mid_run_keeps_the_steps_run_so_far() -> None:
     assert result.interrupted and not result.diverged
     # Whole chunks: the interrupt is taken between them, before the fourth.
     assert len(result) == mid.rows == 3000
-    assert result.summary["duration_s"] == len(result) * 1e-3
+    assert result.summary.duration_s == len(result) * 1e-3
 
 
 def test_an_interrupt_after_the_last_step_keeps_the_run_and_reaches_the_caller(

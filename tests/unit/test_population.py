@@ -76,8 +76,8 @@ def test_without_rows_a_member_holds_one_chunk_and_the_same_summary() -> None:
     a, b = simulate_population([kept, lean], threads=2)
     assert b.signals is None
     timing = {"wall_time_s", "real_time_factor"}
-    assert {k: v for k, v in a.summary.items() if k not in timing} == {
-        k: v for k, v in b.summary.items() if k not in timing
+    assert {k: v for k, v in a.summary.as_json().items() if k not in timing} == {
+        k: v for k, v in b.summary.as_json().items() if k not in timing
     }
 
 

@@ -97,7 +97,12 @@ def test_compiled_and_python_loops_give_the_same_rows(case: str, plant: str) -> 
     assert (fast.diverged, fast.divergence_reason) == (python.diverged, python.divergence_reason)
     assert fast.signals is not None and python.signals is not None
     np.testing.assert_array_equal(fast.signals.rows, python.signals.rows)
-    assert fast.summary.keys() == python.summary.keys()
+    # The metrics too: the compiled loop accumulates them with the Python code.
+    timing = ("wall_time_s", "real_time_factor")
+    a, b = fast.summary.as_json(), python.summary.as_json()
+    assert {k: v for k, v in a.items() if k not in timing} == {
+        k: v for k, v in b.items() if k not in timing
+    }
 
 
 INTERPRETED_CASES = {
@@ -253,3 +258,30 @@ def test_the_loop_reads_as_the_sequence_of_a_period() -> None:
     body = inspect.getsource(loop.run_steps)
     order = [body.index(c) for c in ("control_period(", "divergence(", "actuate(", "advance(")]
     assert order == sorted(order)
+
+
+def test_the_window_and_start_up_metrics_are_those_of_the_rows() -> None:
+    """Known truth from the rows themselves (numpy over the logged signals): the position
+    error RMS of the 10 s before the last 10 s, and the time each wheel's slip ratio
+    exceeds 0.1 within the first 2 s (the paper's start-up spins the right wheel)."""
+    from wmr_mujoco.sim.metrics import LAST_S, SLIP_RATIO_THRESHOLD, START_UP_S
+
+    scn = config.load("paper-disturbance", ["sim.duration=25"])
+    out = runner.run(scn, log=False)
+    sig = out.result.signals
+    assert sig is not None
+    t = sig["t"]
+    err = np.hypot(*(sig["pose"][:, :2] - sig["q_r"][:, :2]).T)
+    window = (t >= 25.0 - 2 * LAST_S - 1e-9) & (t < 25.0 - LAST_S - 1e-9)
+    assert window.sum() == 10_000
+    want = float(np.sqrt(np.mean(err[window] ** 2)))
+    metrics = out.summary.metrics
+    assert metrics is not None
+    assert metrics.position_error_rms_before_last10s_m == pytest.approx(want, rel=1e-12)
+    first = t < START_UP_S
+    spin = (np.abs(sig["slip_ratio"][first]) > SLIP_RATIO_THRESHOLD).sum(axis=0) * 1e-3
+    assert list(metrics.start_up_slip_time_s) == pytest.approx(spin.tolist(), rel=1e-12)
+    assert spin[0] > 0.03  # the right wheel spins for some tens of ms (mujoco.md)
+    # A run of 10 s has no window before its last 10 s.
+    short = runner.run(config.load("paper-disturbance", ["sim.duration=2"]), log=False)
+    assert short.summary.as_json()["position_error_rms_before_last10s_m"] is None

@@ -73,7 +73,7 @@ from numpy.typing import NDArray
 
 from wmr_mujoco.analysis.figures import stacked_figure
 from wmr_mujoco.analysis.rolling import SLIP_THRESHOLD, wheel_slip
-from wmr_mujoco.config import Scenario, ScenarioError, from_table
+from wmr_mujoco.config import Scenario, ScenarioError, from_table, reference_for
 from wmr_mujoco.laws.dynamics import Coefficients, acceleration, e1
 from wmr_mujoco.laws.dynamics import uncertainty as eq17_uncertainty
 from wmr_mujoco.laws.scalar import wrap_angle
@@ -83,11 +83,12 @@ from wmr_mujoco.outputs import save_figure, write_json
 from wmr_mujoco.params import FIELDS, RobotParams
 from wmr_mujoco.plant.analytic import integrate, payload_coefficients
 from wmr_mujoco.recording import Log, LogError, load
-from wmr_mujoco.runner import build_disturbance
+from wmr_mujoco.runner import build_disturbance, events_of
 from wmr_mujoco.runner import run as run_scenario
 from wmr_mujoco.signals import Signals
 from wmr_mujoco.sim.kernel import fast
 from wmr_mujoco.sim.metrics import RunMetrics, accumulate
+from wmr_mujoco.sim.summary import RunSummary, showing
 
 __all__ = [
     "SLIP_THRESHOLD",
@@ -120,18 +121,9 @@ the validity report gives."""
 MAX_INTERVALS = 50
 """Most slipping intervals listed in the validity report."""
 
-SUMMARY_METRICS: tuple[str, ...] = (
-    "position_error_rms_m",
-    "position_error_rms_last10s_m",
-    "heading_error_rms_last10s_rad",
-    "velocity_error_rms",
-    "tau_d_hat_error_rms_last10s_Nm",
-    "d_hat_final_m",
-    "torque_peak_Nm",
-    "chattering_index",
-)
-"""Summary metrics (docs/interfaces.md#summary-metrics) whose closed-loop difference is
-reported."""
+SUMMARY_METRICS: tuple[str, ...] = tuple(m.name for m in showing("compare"))
+"""Summary metrics (those that show in ``compare``, :mod:`wmr_mujoco.sim.summary`) whose
+closed-loop difference is reported."""
 
 _DPI = 120
 _COLOURS: dict[str, str] = {
@@ -429,20 +421,16 @@ def open_loop_drift(
 
 
 # --------------------------------------------------------------------------- (c) closed loop
-def _logged_summary(run: LoggedRun) -> dict[str, Any]:
-    """The summary metrics of the logged run, recomputed from the log (no wall time)."""
-    metrics = RunMetrics(run.control_dt, accumulator=fast(accumulate))
+def logged_summary(run: LoggedRun) -> RunSummary:
+    """The summary of the logged run, recomputed from the log (no wall time)."""
+    scn = run.scenario
+    events = events_of(scn, reference_for(scn), build_disturbance(scn))
+    metrics = RunMetrics(run.control_dt, events=events, accumulator=fast(accumulate))
     metrics.add(Signals.from_arrays(run.signals).rows)
-    summary = metrics.summary(planned_duration=run.scenario.sim.duration, complete=run.complete)
-    return {
-        "scenario": run.scenario.name,
-        "plant": run.plant,
-        "duration_s": metrics.n * run.control_dt,
-        "diverged": not run.complete,
-        "divergence_reason": None if run.complete else "log shorter than the scenario",
-        "interrupted": False,
-        **summary,
-    }
+    summary = metrics.summary(planned_duration=scn.sim.duration, complete=run.complete)
+    return RunSummary(scn.name, run.plant, metrics.n * run.control_dt, not run.complete,
+                      None if run.complete else "log shorter than the scenario", False,
+                      summary)  # fmt: skip
 
 
 def _difference(a: Any, b: Any) -> Any:
@@ -479,8 +467,8 @@ def closed_loop(run: LoggedRun, model: DynamicModel) -> dict[str, Any]:
     dpos = np.hypot(*(pose[:n, :2] - logged["pose"][:n, :2]).T)
     dhead = wrap_angle(pose[:n, 2] - logged["pose"][:n, 2])
     dv = v[:n] - logged["v"][:n]
-    summary = outcome.summary
-    mine = _logged_summary(run)
+    summary = outcome.summary.as_json()
+    mine = logged_summary(run).as_json()
     return {
         "n_steps": n,
         "analytic_diverged": bool(res.diverged),
@@ -825,7 +813,7 @@ def compare_log(
         "one_step": one_step,
         "best_model": _best_model(one_step),
         "drift": drift,
-        "logged_summary": _logged_summary(run),
+        "logged_summary": logged_summary(run).as_json(),
         "closed_loop": {
             m: {k: v for k, v in loop.items() if k not in ("pose", "t")}
             for m, loop in loops.items()

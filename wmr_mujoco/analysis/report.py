@@ -62,6 +62,7 @@ from wmr_mujoco.analysis.figures import plot_run, stacked_figure
 from wmr_mujoco.names import PLANTS
 from wmr_mujoco.outputs import clear_run_outputs, save_figure, write_json, write_text
 from wmr_mujoco.recording import load
+from wmr_mujoco.sim.summary import RANK, showing
 
 __all__ = ["CASES", "PLANTS", "Case", "fit_sinusoid", "reproduce"]
 
@@ -209,15 +210,7 @@ _f = fmt_value  # the short name the tables below use
 
 _TABLE_FIELDS: tuple[tuple[str, str], ...] = (
     ("diverged", "diverged"),
-    ("position_error_rms_m", "pos. RMS (m)"),
-    ("position_error_rms_last10s_m", "pos. RMS last 10 s (m)"),
-    ("heading_error_rms_last10s_rad", "heading RMS last 10 s (rad)"),
-    ("velocity_error_rms", "vel. error RMS u / w"),
-    ("tau_d_hat_error_rms_last10s_Nm", "tau_d_hat err. RMS last 10 s R / L (N m)"),
-    ("d_hat_final_m", "d_hat final (m)"),
-    ("torque_peak_Nm", "torque peak R / L (N m)"),
-    ("chattering_index", "chattering R / L (N m/step)"),
-    ("real_time_factor", "real-time factor"),
+    *((m.name, m.title) for m in showing("table")),
 )
 
 
@@ -506,9 +499,9 @@ def _texts(analysis: Mapping[str, Any], duration: float) -> dict[str, str]:
     nrd = [v for x in corners.values() for v in x["net_relative_rms_difference"]]
     cm = c3["case_i_correlation_with_minus_tau_d"]
     nr = c3["case_i_net_rms_over_total_rms"]
-    base = analysis["summaries"]["i-mujoco"]["position_error_rms_last10s_m"]
+    base = analysis["summaries"]["i-mujoco"][RANK.name]
     ii = [
-        s["position_error_rms_last10s_m"] / base
+        s[RANK.name] / base
         for k, s in analysis["summaries"].items()
         if k.startswith("ii") and k.endswith("mujoco")
     ]
@@ -548,7 +541,7 @@ def _texts(analysis: Mapping[str, Any], duration: float) -> dict[str, str]:
         f"plant started with d_hat(0) = {_f(er['d_hat0'])} m (> d), "
         f"{_f(duration)} s: "
         + "; ".join(
-            f"`{law}` law: position RMS last 10 s {_f(x['position_error_rms_last10s_m'])} m, "
+            f"`{law}` law: position RMS last 10 s {_f(x[RANK.name])} m, "
             f"d_hat final {_f(x['d_hat_final_m'])} m"
             + (f", diverged ({x['divergence_reason']})" if x["diverged"] else "")
             for law, x in er["runs"].items()
@@ -592,11 +585,11 @@ def _one(
     if outcome.result.interrupted:  # the reproduction stops here: --resume completes it
         raise KeyboardInterrupt
     figures = plot_run(run_dir / "run.mcap", run_dir / "plots") if mujoco else []
-    summary = {**outcome.summary, "control_dt_s": scn.sim.control_dt}
+    summary = {**outcome.summary.as_json(), "control_dt_s": scn.sim.control_dt}
     if echo:
         print(
             f"  {case.label:>16} {plant:>8}: position RMS last 10 s "
-            f"{_f(summary['position_error_rms_last10s_m'])} m "
+            f"{_f(summary[RANK.name])} m "
             f"({_f(summary['wall_time_s'])} s wall)",
             flush=True,
         )
@@ -635,7 +628,7 @@ def _erratum_runs(duration: float) -> dict[str, Any]:
         s = scn.with_overrides(
             {"controller.kinematic.d_hat_law": law, "controller.kinematic.d_hat0": d_hat0}
         )
-        runs[law] = runner.run(s, plant="analytic").summary
+        runs[law] = runner.run(s, plant="analytic").summary.as_json()
     return {"d_hat0": d_hat0, "runs": runs}
 
 

@@ -27,36 +27,29 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-SUMMARY_ROWS = (
-    ("position_error_rms_m", "position error RMS (m)"),
-    ("position_error_rms_last10s_m", "position error RMS, last 10 s (m)"),
-    ("heading_error_rms_last10s_rad", "heading error RMS, last 10 s (rad)"),
-    ("velocity_error_rms", "velocity error RMS (u m/s, w rad/s)"),
-    ("tau_d_hat_error_rms_last10s_Nm", "tau_d estimate error RMS, last 10 s [R, L] (N m)"),
-    ("d_hat_final_m", "d_hat at the end (m)"),
-    ("torque_peak_Nm", "peak torque [R, L] (N m)"),
-    ("chattering_index", "chattering index [R, L] (N m/step)"),
-    ("real_time_factor", "real-time factor"),
-)
+def print_summary(summary: Any, file: Any = None) -> None:
+    """``wmr run``'s table of a :class:`~wmr_mujoco.sim.summary.RunSummary`: the metrics
+    that show in ``table``, each on a line with its title."""
+    from wmr_mujoco.sim.summary import showing
 
-
-def print_summary(summary: dict[str, Any], file: Any = None) -> None:
     file = file or sys.stdout
-    width = max(len(label) for _, label in SUMMARY_ROWS)
+    rows = [(m.name, m.title) for m in showing("table")]
+    data = summary.as_json()
+    width = max(len(label) for _, label in rows)
     status = (
-        "FAILED: " + str(summary["plugin_failure"])
-        if summary.get("plugin_failure")
-        else "DIVERGED: " + str(summary.get("divergence_reason"))
-        if summary.get("diverged")
+        "FAILED: " + str(summary.plugin_failure)
+        if summary.plugin_failure
+        else "DIVERGED: " + str(summary.divergence_reason)
+        if summary.diverged
         else "ok"
     )
     print(
-        f"{'scenario':<{width}}  {summary.get('scenario')} ({summary.get('plant')}, "
-        f"{_fmt(summary.get('duration_s'))} s simulated) {status}",
+        f"{'scenario':<{width}}  {summary.scenario} ({summary.plant}, "
+        f"{_fmt(summary.duration_s)} s simulated) {status}",
         file=file,
     )
-    for key, label in SUMMARY_ROWS:
-        print(f"{label:<{width}}  {_fmt(summary.get(key))}", file=file)
+    for key, label in rows:
+        print(f"{label:<{width}}  {_fmt(data.get(key))}", file=file)
 
 
 def limits_of(args: argparse.Namespace) -> Any:
@@ -195,7 +188,7 @@ def _run(args: argparse.Namespace, writer: Any) -> int:
             raise
     print_summary(outcome.summary)
     print(f"outputs in {out}/")
-    if failure := outcome.summary.get("plugin_failure"):
+    if failure := outcome.summary.plugin_failure:
         print(f"wmr run: {failure}; the log and summary hold the steps before it", file=sys.stderr)
     if outcome.result.interrupted:
         print("interrupted: the log and summary hold the steps run so far", file=sys.stderr)

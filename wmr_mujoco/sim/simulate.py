@@ -47,9 +47,10 @@ from wmr_mujoco.reference import Reference, sample_row
 from wmr_mujoco.signals import COLUMNS, WIDTH, Recorder, RecorderError, Signals
 from wmr_mujoco.sim import kernel
 from wmr_mujoco.sim.loop import Limits, LoopState, Sampled, Setup, Stop, run_chunk
-from wmr_mujoco.sim.metrics import RunMetrics, accumulate
+from wmr_mujoco.sim.metrics import Event, RunMetrics, accumulate
 from wmr_mujoco.sim.options import SimOptions
 from wmr_mujoco.sim.sensor import NO_COUNTS, sensor_of
+from wmr_mujoco.sim.summary import RunSummary
 
 Array = NDArray[np.float64]
 
@@ -65,8 +66,7 @@ class SimResult:
         signals: every signal of every control step run (:class:`Signals`; ``n`` rows, fewer
             than planned if the run diverged or was interrupted); ``None`` when the run was
             asked not to keep them.
-        summary: the summary metrics (:mod:`wmr_mujoco.sim.metrics`) with ``plant``,
-            ``diverged``, ``divergence_reason`` and ``interrupted``.
+        summary: how it ended and its summary metrics (:mod:`wmr_mujoco.sim.summary`).
         steps: number of control steps run.
         diverged, divergence_reason, interrupted: how the run ended.
         wall_time_s: wall-clock time of the loop (s); in a population, the run's share of
@@ -78,7 +78,7 @@ class SimResult:
     """
 
     signals: Signals | None
-    summary: dict[str, Any]
+    summary: RunSummary
     steps: int
     diverged: bool
     divergence_reason: str | None
@@ -144,6 +144,8 @@ class Member:
         recorders: objects whose ``record_rows(rows)`` takes every block of rows.
         compiled: see :func:`loop_mode`.
         keep_signals: keep every row in :attr:`SimResult.signals` (else only the summary).
+        events: the scenario's events after the start, for the summary's settling times
+            (:func:`~wmr_mujoco.sim.events.scenario_events`).
     """
 
     def __init__(
@@ -157,6 +159,7 @@ class Member:
         recorders: Sequence[Recorder] = (),
         compiled: bool | None = None,
         keep_signals: bool = True,
+        events: Sequence[Event] = (),
     ) -> None:
         if abs(plant.timestep - options.dt) > 1e-12:
             raise ValueError(
@@ -198,7 +201,7 @@ class Member:
             np.full((self.n_steps, WIDTH), np.nan) if keep_signals else np.empty((CHUNK, WIDTH))
         )
         self.last_row = np.full(WIDTH, np.nan)  # the row of the last step run (a stop's cause)
-        self.metrics = RunMetrics(control_dt)
+        self.metrics = RunMetrics(control_dt, events=events)
         self.k = 0
         self.code = Stop.OK
         self.stopped: RecorderError | None = None
@@ -281,19 +284,20 @@ class Member:
         reason = _reason(code, self.last_row, self.plant, options) if code != Stop.OK else None
         if self.failed is not None:
             reason = str(self.failed)
-        summary = {
-            "plant": self.plant.name,
-            "duration_s": self.metrics.n * options.control_dt,
-            "diverged": diverged,
-            "divergence_reason": reason,
-            "interrupted": interrupted,
-            **self.metrics.summary(
+        summary = RunSummary(
+            None,
+            self.plant.name,
+            self.metrics.n * options.control_dt,
+            diverged,
+            reason,
+            interrupted,
+            self.metrics.summary(
                 planned_duration=options.duration,
                 complete=not (diverged or interrupted),
                 wall_time_s=self.wall,
             ),
-            **({"plugin_failure": str(self.failed)} if self.failed is not None else {}),
-        }
+            plugin_failure=str(self.failed) if self.failed is not None else None,
+        )
         signals = Signals(self.rows[: self.k]) if self.keep_signals else None
         if interrupted:
             reason = (
@@ -482,10 +486,11 @@ def simulate(
     progress: bool | None = False,
     compiled: bool | None = None,
     keep_signals: bool = True,
+    events: Sequence[Event] = (),
 ) -> SimResult:
     """Run one closed-loop simulation: a population of one :class:`Member` (its arguments)."""
     member = Member(plant, controller, reference, disturbance, options, recorders=recorders,
-                    compiled=compiled, keep_signals=keep_signals)  # fmt: skip
+                    compiled=compiled, keep_signals=keep_signals, events=events)  # fmt: skip
     return simulate_population([member], progress=progress, label=plant.name)[0]
 
 

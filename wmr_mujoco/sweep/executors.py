@@ -76,7 +76,7 @@ def _result(outcome: runner.RunOutcome | Exception, extra: Mapping[str, Any]) ->
     status: JobStatus = (
         "interrupted" if result.interrupted else "diverged" if result.diverged else "ok"
     )
-    return RunResult(status, summary={**outcome.summary, **extra})
+    return RunResult(status, summary={**outcome.summary.as_json(), **extra})
 
 
 @dataclass(frozen=True)

@@ -26,19 +26,14 @@ from typing import Any, Literal
 from wmr_mujoco.analysis.identify import PLOT_METRICS as IDENTIFY_METRICS
 from wmr_mujoco.outputs import text_file, write_json
 from wmr_mujoco.plotter import FigureSpec, Plotter, Row, draw_all, finite_number
+from wmr_mujoco.sim.summary import RANK, showing
 from wmr_mujoco.sweep.plan import VarySpec
 from wmr_mujoco.sweep.store import EXECUTION_COLUMNS, METRIC_COLUMNS, STATUSES, ResultStore
 
-#: (summary key, columns, unit) of the metrics drawn in the plots.
-PLOT_METRICS = (
-    ("position_error_rms_last10s_m", ("position_error_rms_last10s_m",), "m"),
-    (
-        "tau_d_hat_error_rms_last10s_Nm",
-        ("tau_d_hat_error_rms_last10s_Nm_right", "tau_d_hat_error_rms_last10s_Nm_left"),
-        "N m",
-    ),
-    ("chattering_index", ("chattering_index_right", "chattering_index_left"), "N m/step"),
-    ("torque_peak_Nm", ("torque_peak_Nm_right", "torque_peak_Nm_left"), "N m"),
+#: (summary key, columns, unit) of the metrics drawn in the plots (those that show in
+#: ``plot``, :mod:`wmr_mujoco.sim.summary`).
+PLOT_METRICS: tuple[tuple[str, tuple[str, ...], str], ...] = tuple(
+    (m.name, m.columns, m.unit) for m in showing("plot")
 )
 
 
@@ -65,8 +60,8 @@ def export_csv(rows: Sequence[Row], varied: Sequence[str], path: Path) -> Path:
 def summarize_batch(
     rows: Sequence[Row], varied: Sequence[str], definition: Mapping[str, Any], total: int
 ) -> dict[str, Any]:
-    """``summary.json``: counts by status, the worst ok run by
-    ``position_error_rms_last10s_m``, min/mean/median/max of each metric over ok runs,
+    """``summary.json``: counts by status, the worst ok run by the metric that ranks runs
+    (:data:`~wmr_mujoco.sim.summary.RANK`), min/mean/median/max of each metric over ok runs,
     and the ids of diverged and failed runs."""
     counts = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
     ok = [r for r in rows if r["status"] == "ok"]
@@ -82,7 +77,7 @@ def summarize_batch(
             "max": max(vals),
             "n": len(vals),
         }
-    key = "position_error_rms_last10s_m"
+    key = RANK.name
     scored = [r for r in ok if finite_number(r.get(key))]
     worst = max(scored, key=lambda r: r[key]) if scored else None
 

@@ -27,67 +27,36 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from wmr_mujoco.config import Scenario, ScenarioError
+from wmr_mujoco.sim.summary import RANK, MetricSpec, showing, worst_of
 from wmr_mujoco.sweep.plan import canonical_json, get_dotted, overlapping, parse_vary
+
+WHEELS = ("right", "left")
 
 SpaceKind = Literal["loguniform", "uniform", "int", "choice"]
 
-#: Objective terms: name -> (the result-row columns it reduces, unit, what it is). A term
-#: is the largest magnitude of its columns (both wheels, both channels) on one plant.
-TERMS: dict[str, tuple[tuple[str, ...], str, str]] = {
-    "position_error_rms_m": (("position_error_rms_m",), "m", "position error RMS, whole run"),
-    "position_error_rms_last10s_m": (
-        ("position_error_rms_last10s_m",),
-        "m",
-        "position error RMS, last 10 s",
-    ),
-    "heading_error_rms_last10s_rad": (
-        ("heading_error_rms_last10s_rad",),
-        "rad",
-        "heading error RMS, last 10 s",
-    ),
-    "velocity_error_rms": (
-        ("velocity_error_rms_u", "velocity_error_rms_w"),
-        "m/s, rad/s",
-        "velocity error RMS, worse channel",
-    ),
-    "tau_d_hat_error_rms_last10s_Nm": (
-        ("tau_d_hat_error_rms_last10s_Nm_right", "tau_d_hat_error_rms_last10s_Nm_left"),
-        "N m",
-        "tau_d estimate error RMS, last 10 s, worse wheel",
-    ),
-    "tau_d_hat_relative_error": (
-        ("tau_d_hat_relative_error_right", "tau_d_hat_relative_error_left"),
-        "1",
-        "tau_d estimate error RMS / tau_d RMS, last 10 s, worse wheel",
-    ),
-    "tau_d_hat_gain_error": (
-        ("tau_d_hat_gain_error_right", "tau_d_hat_gain_error_left"),
-        "1",
-        "|gain - 1| of the estimate at the disturbance frequency, worse wheel",
-    ),
-    "tau_d_hat_lag_rad": (
-        ("tau_d_hat_lag_rad_right", "tau_d_hat_lag_rad_left"),
-        "rad",
-        "|lag| of the estimate at the disturbance frequency, worse wheel",
-    ),
-    "torque_peak_Nm": (
-        ("torque_peak_Nm_right", "torque_peak_Nm_left"),
-        "N m",
-        "peak |tau|, worse wheel",
-    ),
-    "chattering_index": (
-        ("chattering_index_right", "chattering_index_left"),
-        "N m/step",
-        "mean |delta tau| per control step, worse wheel",
-    ),
-    "d_hat_final_m": (("d_hat_final_m",), "m", "|d_hat| at the end"),
+#: The measures of a trial's runs that are not summary metrics: the disturbance estimate
+#: over the last 10 s (:func:`~wmr_mujoco.sweep.study.measure_estimate` measures them).
+ESTIMATE_TERMS: tuple[MetricSpec, ...] = (
+    MetricSpec("tau_d_hat_relative_error", "1", "tau_d estimate error / tau_d RMS",
+               "tau_d estimate error RMS over the tau_d RMS, last 10 s", "last 10 s", WHEELS),
+    MetricSpec("tau_d_hat_gain_error", "1", "tau_d estimate gain error",
+               "|gain - 1| of the estimate at the disturbance frequency", "last 10 s", WHEELS),
+    MetricSpec("tau_d_hat_lag_rad", "rad", "tau_d estimate lag",
+               "|lag| of the estimate at the disturbance frequency", "last 10 s", WHEELS),
+)  # fmt: skip
+
+#: Objective terms by name: the summary metrics that show in ``objective``
+#: (:mod:`wmr_mujoco.sim.summary`) and the estimate's measures. A term is the largest
+#: magnitude of its columns (both wheels, both channels, every event the run had) on one
+#: plant (:func:`~wmr_mujoco.sim.summary.worst_of`).
+TERMS: dict[str, MetricSpec] = {
+    m.name: m for m in (*showing("objective")[:5], *ESTIMATE_TERMS, *showing("objective")[5:])
 }
 #: Terms measured at the disturbance's frequency: they need a sinusoid disturbance term.
 SINUSOID_TERMS = frozenset({"tau_d_hat_gain_error", "tau_d_hat_lag_rad"})
 
 DEFAULT_OBJECTIVE = (
-    "tau_d_hat_relative_error + 10*position_error_rms_last10s_m + 10*chattering_index"
-    " + 0.005*torque_peak_Nm"
+    f"tau_d_hat_relative_error + 10*{RANK.name} + 10*chattering_index + 0.005*torque_peak_Nm"
 )
 """The default: the estimate, tracking, chattering and torque, weighted so that each is
 about 1 with the paper's gains (estimate error 1.1 of the tau_d RMS, 0.08 m, 0.02 N m/step,
@@ -427,11 +396,6 @@ def parse_objective(text: str) -> Objective:
 
 
 def term_of(row: Mapping[str, Any], name: str) -> float:
-    """The value of term ``name`` on one result row (NaN if a column is missing)."""
-    vals = []
-    for col in TERMS[name][0]:
-        v = row.get(col)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            return math.nan
-        vals.append(abs(float(v)))
-    return max(vals)
+    """The value of term ``name`` on one result row (NaN if a column is missing,
+    :func:`~wmr_mujoco.sim.summary.worst_of`)."""
+    return worst_of(row, TERMS[name])

@@ -22,7 +22,6 @@ database, a store of an older or newer format.
 from __future__ import annotations
 
 import json
-import math
 import sqlite3
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -35,6 +34,8 @@ from typing import Any, Literal
 from wmr_mujoco import __version__
 from wmr_mujoco.config import ScenarioError
 from wmr_mujoco.outputs import FolderLock, made_whole
+from wmr_mujoco.sim.summary import COLUMNS, column_value
+from wmr_mujoco.sim.summary import flatten as flatten_summary
 from wmr_mujoco.sweep.plan import RunPlan, canonical_json
 
 #: The layout of ``results.sqlite`` (its ``batch`` row ``store_format``). Stores written
@@ -50,51 +51,10 @@ JobStatus = Literal["ok", "diverged", "error", "interrupted"]
 #: The status of a recorded run; a job may also report ``interrupted``, which is not a result.
 STATUSES: tuple[Status, ...] = ("ok", "diverged", "error")
 
-#: Summary metrics (the run's ``summary.json``) flattened to columns, in CSV order.
-#: ``[right, left]`` lists become ``_right``/``_left``, ``{"u", "w"}`` dicts ``_u``/``_w``.
-METRIC_COLUMNS = (
-    "scenario",
-    "plant",
-    "duration_s",
-    "diverged",
-    "divergence_reason",
-    "interrupted",
-    "position_error_rms_m",
-    "position_error_rms_last10s_m",
-    "heading_error_rms_last10s_rad",
-    "velocity_error_rms_u",
-    "velocity_error_rms_w",
-    "tau_d_hat_error_rms_last10s_Nm_right",
-    "tau_d_hat_error_rms_last10s_Nm_left",
-    "d_hat_final_m",
-    "torque_peak_Nm_right",
-    "torque_peak_Nm_left",
-    "chattering_index_right",
-    "chattering_index_left",
-    # The physics beyond the paper (docs/physics.md#slip): slip, the true d and m, motors.
-    "slip_ratio_rms_right",
-    "slip_ratio_rms_left",
-    "slip_ratio_peak_right",
-    "slip_ratio_peak_left",
-    "slip_ratio_time_above_s_right",
-    "slip_ratio_time_above_s_left",
-    "lateral_slip_rms_m_s",
-    "lateral_slip_peak_m_s",
-    "lateral_slip_time_above_s",
-    "constraint_residual_rms_m_s",
-    "constraint_residual_peak_m_s",
-    "constraint_residual_time_above_s",
-    "slip_thresholds_ratio",
-    "slip_thresholds_velocity_m_s",
-    "d_true_final_m",
-    "m_true_final_kg",
-    "motor_current_peak_A_right",
-    "motor_current_peak_A_left",
-    "wall_time_s",
-    "real_time_factor",
-)
-#: Columns that measure the machine, not the run: they differ between executors.
-TIMING_COLUMNS = ("wall_time_s", "real_time_factor")
+#: Summary metrics (the run's ``summary.json``) flattened to columns, in CSV order
+#: (:data:`wmr_mujoco.sim.summary.COLUMNS`): ``[right, left]`` lists become
+#: ``_right``/``_left``, objects ``_<key>``.
+METRIC_COLUMNS = COLUMNS
 #: Columns of ``runs`` that describe the execution (attempts, clock), not the result.
 EXECUTION_COLUMNS = ("idx", "attempts", "finished_utc")
 
@@ -121,33 +81,6 @@ def error_result(exc: BaseException | str) -> RunResult:
         return RunResult("error", error=exc)
     text = str(exc).strip().replace("\n", " ")
     return RunResult("error", error=f"{type(exc).__name__}: {text}" if text else type(exc).__name__)
-
-
-def flatten_summary(summary: Mapping[str, Any]) -> dict[str, Any]:
-    """Summary -> columns: ``[right, left]`` -> ``_right``/``_left``, dicts -> ``_<key>``,
-    other lists -> ``_<i>``, booleans -> 0/1, non-finite numbers -> ``None``."""
-    out: dict[str, Any] = {}
-    for key, value in summary.items():
-        if isinstance(value, dict):
-            for k, v in value.items():
-                out[f"{key}_{k}"] = _scalar(v)
-        elif isinstance(value, (list, tuple)):
-            names = ("right", "left") if len(value) == 2 else [str(i) for i in range(len(value))]
-            for name, v in zip(names, value, strict=True):
-                out[f"{key}_{name}"] = _scalar(v)
-        else:
-            out[key] = _scalar(value)
-    return out
-
-
-def _scalar(v: Any) -> Any:
-    if isinstance(v, bool):
-        return int(v)
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, (list, tuple, dict)):
-        return json.dumps(v)
-    return v
 
 
 def _q(name: str) -> str:
@@ -385,7 +318,7 @@ class ResultStore:
             "error": error,
             "attempts": attempts,
             "finished_utc": _now(),
-            **{k: _scalar(v) for k, v in plan.overrides.items()},
+            **{k: column_value(v) for k, v in plan.overrides.items()},
             **flatten_summary(result.summary),
         }
         with _transaction(self._conn):

@@ -22,11 +22,12 @@ The report (:func:`write_report`) reads the batches' stores:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ import numpy as np
 from wmr_mujoco.config import ScenarioError, from_table, load, parse_set
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
 from wmr_mujoco.outputs import save_figure, write_json, write_text
+from wmr_mujoco.sim.summary import RANK, MetricSpec, showing
 from wmr_mujoco.sweep import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BatchOptions, run_batch
 from wmr_mujoco.sweep.plan import (
     MAX_RUNS,
@@ -169,12 +171,12 @@ EFFECTS: dict[str, Effect] = {
 }
 """The effects and their severities, mildest first."""
 
-METRICS: tuple[tuple[str, str, str], ...] = (
-    ("position_error_rms_last10s_m", "tracking error, last 10 s RMS", "m"),
-    ("torque_peak_Nm", "peak torque (larger wheel)", "N m"),
-    ("chattering_index", "chattering index (larger wheel)", "N m/step"),
-)
-"""(summary metric, label, unit) of the heat maps; pairs take the larger wheel's value."""
+METRICS: tuple[MetricSpec, ...] = showing("stress")
+"""The summary metrics of the heat maps and of ``stress.json``'s cells (those that show in
+``stress``, :mod:`wmr_mujoco.sim.summary`); pairs take the larger wheel's value."""
+
+TRACKING = RANK
+"""The tracking error of the tables and of the break criterion (``max_error``)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -239,13 +241,107 @@ class StressOptions:
 
 
 @dataclass(frozen=True)
+class Cell:
+    """One run of the report: a controller at a severity.
+
+    Attributes:
+        severity: the effect's value.
+        status: ``ok``, ``diverged``, ``error``, or ``missing`` (not recorded yet).
+        values: each of :data:`METRICS` by name (the larger wheel's of a pair; NaN where
+            the run has none).
+        divergence_reason: why it diverged.
+        duration_s: the simulated time it ran (s).
+    """
+
+    severity: Any
+    status: str
+    values: Mapping[str, float] = field(default_factory=dict)
+    divergence_reason: str | None = None
+    duration_s: float | None = None
+
+    @property
+    def tracking(self) -> float:
+        """Its tracking error (:data:`TRACKING`), NaN where missing."""
+        return self.values.get(TRACKING.name, math.nan)
+
+    def as_json(self) -> dict[str, object]:
+        if self.status == "missing":
+            return {"severity": self.severity, "status": self.status}
+        return {
+            "severity": self.severity,
+            "status": self.status,
+            **self.values,
+            "divergence_reason": self.divergence_reason,
+            "duration_s": self.duration_s,
+        }
+
+
+@dataclass(frozen=True)
+class Breakdown:
+    """The first severity at which a controller breaks (``None``: it holds, or a run is
+    missing) and how (``diverged at T s``, ``error > X m``, ``holds``, ``missing``)."""
+
+    severity: Any
+    how: str
+
+
+@dataclass(frozen=True)
+class EffectReport:
+    """One effect's part of the report: what it grades, each controller's runs in severity
+    order and their breakdown; ``replaces``: what of the scenario's own it replaced."""
+
+    key: str
+    label: str
+    unit: str
+    severities: tuple[Any, ...]
+    sets: tuple[str, ...]
+    runs: Mapping[str, tuple[Cell, ...]]
+    breakdown: Mapping[str, Breakdown]
+    replaces: str | None = None
+
+    def as_json(self) -> dict[str, object]:
+        out: dict[str, object] = {
+            "key": self.key,
+            "label": self.label,
+            "unit": self.unit,
+            "severities": list(self.severities),
+            "sets": list(self.sets),
+            "runs": {c: [cell.as_json() for cell in line] for c, line in self.runs.items()},
+            "breakdown": {c: dataclasses.asdict(b) for c, b in self.breakdown.items()},
+        }
+        if self.replaces is not None:
+            out["replaces"] = self.replaces
+        return out
+
+
+@dataclass(frozen=True)
+class StressReport:
+    """The report of a stress run (``stress.json`` is :meth:`as_json`)."""
+
+    scenario: str
+    duration_s: float
+    max_error_m: float
+    controllers: tuple[str, ...]
+    effects: Mapping[str, EffectReport]
+
+    def as_json(self) -> dict[str, object]:
+        return {
+            "scenario": self.scenario,
+            "duration_s": self.duration_s,
+            "max_error_m": self.max_error_m,
+            "controllers": list(self.controllers),
+            "effects": {n: e.as_json() for n, e in self.effects.items()},
+        }
+
+
+@dataclass(frozen=True)
 class StressOutcome:
     """What :func:`run_stress` did: the exit code, the folder, the files and the report."""
 
     exit_code: int
     out: Path
     files: tuple[Path, ...]
-    report: dict[str, Any]
+    report: StressReport
 
 
 def _values(values: Sequence[Any]) -> str:
@@ -366,16 +462,10 @@ def _toml(value: Any) -> str:
 
 
 # --------------------------------------------------------------------------- the report
-def _scalar(row: Mapping[str, Any], metric: str) -> float:
-    """A metric of a stored run: the larger wheel's for a pair; NaN where missing."""
-    cols = [row.get(metric), row.get(f"{metric}_right"), row.get(f"{metric}_left")]
-    vals = [float(v) for v in cols if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    return max(vals) if vals else math.nan
-
-
-def collect(options: StressOptions) -> dict[str, Any]:
+def collect(options: StressOptions) -> StressReport:
     """The stress report from the effects' stores (what they hold so far)."""
-    effects: dict[str, Any] = {}
+    effects: dict[str, EffectReport] = {}
+    notes = replaced(options)
     for name in options.effects:
         effect = EFFECTS[name]
         path = options.out / name / "results.sqlite"
@@ -386,7 +476,7 @@ def collect(options: StressOptions) -> dict[str, Any]:
                 rows = store.rows()
             finally:
                 store.close()
-        cells: dict[str, list[dict[str, Any]]] = {}
+        cells: dict[str, tuple[Cell, ...]] = {}
         for ctrl in options.controllers:
             line = []
             for sev in effect.severities:
@@ -396,97 +486,94 @@ def collect(options: StressOptions) -> dict[str, Any]:
                     if r.get("controller.type") == ctrl and effect.severity(r) == sev
                 ]
                 if not match:
-                    line.append({"severity": sev, "status": "missing"})
+                    line.append(Cell(sev, "missing"))
                     continue
                 r = match[0]
-                cell: dict[str, Any] = {"severity": sev, "status": r["status"]}
-                for metric, _, _ in METRICS:
-                    cell[metric] = _scalar(r, metric)
-                cell["divergence_reason"] = r.get("divergence_reason")
-                cell["duration_s"] = r.get("duration_s")
-                line.append(cell)
-            cells[ctrl] = line
-        effects[name] = {
-            "key": effect.key,
-            "label": effect.label,
-            "unit": effect.unit,
-            "severities": list(effect.severities),
-            "sets": list(effect.sets),
-            "runs": cells,
-            "breakdown": {c: _breakdown(cells[c], options.max_error) for c in cells},
-        }
-    for name, note in replaced(options).items():
-        effects[name]["replaces"] = note
-    return {
-        "scenario": str(options.scenario),
-        "duration_s": options.duration,
-        "max_error_m": options.max_error,
-        "controllers": list(options.controllers),
-        "effects": effects,
-    }
+                values = {m.name: _larger(r, m) for m in METRICS}
+                line.append(Cell(sev, r["status"], values, r.get("divergence_reason"),
+                                 r.get("duration_s")))  # fmt: skip
+            cells[ctrl] = tuple(line)
+        effects[name] = EffectReport(
+            effect.key,
+            effect.label,
+            effect.unit,
+            tuple(effect.severities),
+            tuple(effect.sets),
+            cells,
+            {c: _breakdown(cells[c], options.max_error) for c in cells},
+            notes.get(name),
+        )
+    return StressReport(str(options.scenario), options.duration, options.max_error,
+                        tuple(options.controllers), effects)  # fmt: skip
 
 
-def _broken(cell: Mapping[str, Any], max_error: float) -> str | None:
+def _larger(row: Mapping[str, Any], metric: MetricSpec) -> float:
+    """A metric of a stored run: the larger of its components; NaN where missing."""
+    vals = [row.get(c) for c in metric.columns]
+    held = [float(v) for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    return max(held) if held else math.nan
+
+
+def _broken(cell: Cell, max_error: float) -> str | None:
     """Why a run counts as broken (``diverged``, ``error``), or None."""
-    if cell["status"] in ("diverged", "error"):
-        return str(cell["status"])
-    err = cell.get("position_error_rms_last10s_m", math.nan)
-    if cell["status"] == "ok" and not err <= max_error:  # NaN counts as broken too
+    if cell.status in ("diverged", "error"):
+        return cell.status
+    if cell.status == "ok" and not cell.tracking <= max_error:  # NaN counts as broken too
         return "error"
     return None
 
 
-def _breakdown(line: Sequence[Mapping[str, Any]], max_error: float) -> dict[str, Any]:
+def _breakdown(line: Sequence[Cell], max_error: float) -> Breakdown:
     """The first severity at which the controller breaks, and how."""
     for cell in line:
-        if cell["status"] == "missing":
-            return {"severity": None, "how": "missing"}
+        if cell.status == "missing":
+            return Breakdown(None, "missing")
         how = _broken(cell, max_error)
         if how == "diverged":
-            at = cell.get("duration_s")
+            at = cell.duration_s
             when = f" at {at:.3g} s" if isinstance(at, (int, float)) else ""
-            return {"severity": cell["severity"], "how": f"diverged{when}"}
+            return Breakdown(cell.severity, f"diverged{when}")
         if how is not None:
-            return {"severity": cell["severity"], "how": f"error > {max_error:g} m"}
-    return {"severity": None, "how": "holds"}
+            return Breakdown(cell.severity, f"error > {max_error:g} m")
+    return Breakdown(None, "holds")
 
 
-def _cell_text(cell: Mapping[str, Any]) -> str:
-    if cell["status"] == "diverged":
-        at = cell.get("duration_s")
+def _cell_text(cell: Cell) -> str:
+    if cell.status == "diverged":
+        at = cell.duration_s
         return f"div {at:.3g} s" if isinstance(at, (int, float)) else "div"
-    if cell["status"] != "ok":
-        return cell["status"]
-    return f"{cell['position_error_rms_last10s_m'] * 1e3:.3g}"
+    if cell.status != "ok":
+        return cell.status
+    return f"{cell.tracking * 1e3:.3g}"
 
 
-def breakdown_table(report: Mapping[str, Any]) -> str:
+def breakdown_table(report: StressReport) -> str:
     """The breakdown table as Markdown: controllers by effects, the first severity at which
     each breaks."""
-    effects = report["effects"]
+    effects = report.effects
     head = (
         "| controller | "
-        + " | ".join(f"{n} ({e['unit']})" if e["unit"] else n for n, e in effects.items())
+        + " | ".join(f"{n} ({e.unit})" if e.unit else n for n, e in effects.items())
         + " |"
     )
     lines = [head, "|" + "---|" * (len(effects) + 1)]
-    for ctrl in report["controllers"]:
+    for ctrl in report.controllers:
         cells = []
         for e in effects.values():
-            b = e["breakdown"][ctrl]
-            cells.append(b["how"] if b["severity"] is None else f"{b['severity']:g} ({b['how']})")
+            b = e.breakdown[ctrl]
+            cells.append(b.how if b.severity is None else f"{b.severity:g} ({b.how})")
         lines.append(f"| `{ctrl}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def markdown(report: Mapping[str, Any]) -> str:
+def markdown(report: StressReport) -> str:
     """``STRESS.md``: what was run, the breakdown table, a table per effect."""
     out = [
         "# Where each controller breaks",
         "",
-        f"Scenario `{report['scenario']}`, {report['duration_s']:g} s per run; a controller "
+        f"Scenario `{report.scenario}`, {report.duration_s:g} s per run; a controller "
         f"breaks where its run diverges or its tracking error (RMS of the position error over "
-        f"the last 10 s) exceeds {report['max_error_m']:g} m. Severities grow to the right. "
+        f"the last 10 s) exceeds {report.max_error_m:g} m. Severities grow to the right. "
         "A run that diverges in its first seconds fails during the start-up, when the paper's "
         "torques spin the wheels (docs/physics.md#spin-up): there the outcome can change "
         "from one severity to the next without a trend.",
@@ -496,22 +583,22 @@ def markdown(report: Mapping[str, Any]) -> str:
         breakdown_table(report),
         "",
     ]
-    for name, e in report["effects"].items():
-        sev = e["severities"]
-        unit = f" ({e['unit']})" if e["unit"] else ""
+    for name, e in report.effects.items():
+        sev = e.severities
+        unit = f" ({e.unit})" if e.unit else ""
         out += [
-            f"## {name}: {e['label']}",
+            f"## {name}: {e.label}",
             "",
-            f"`{e['key']}`{unit}"
-            + (f"; also set: {', '.join(f'`{s}`' for s in e['sets'])}" if e["sets"] else ""),
+            f"`{e.key}`{unit}"
+            + (f"; also set: {', '.join(f'`{s}`' for s in e.sets)}" if e.sets else ""),
             "",
-            *([f"Note: {e['replaces']}.", ""] if e.get("replaces") else []),
+            *([f"Note: {e.replaces}.", ""] if e.replaces else []),
             "Tracking error, last 10 s RMS (mm); `div T s`: diverged at T s.",
             "",
             "| controller | " + " | ".join(f"{v:g}" for v in sev) + " |",
             "|" + "---|" * (len(sev) + 1),
         ]
-        for ctrl, line in e["runs"].items():
+        for ctrl, line in e.runs.items():
             out.append(f"| `{ctrl}` | " + " | ".join(_cell_text(c) for c in line) + " |")
         out.append("")
     out += ["Heat maps: " + ", ".join(f"`{f}`" for f in figure_names()), ""]
@@ -520,29 +607,32 @@ def markdown(report: Mapping[str, Any]) -> str:
 
 def figure_names() -> list[str]:
     """The report's figure files."""
-    return [f"stress_{m}.png" for m, _, _ in METRICS] + ["stress_outcome.png"]
+    return [f"stress_{m.name}.png" for m in METRICS] + ["stress_outcome.png"]
 
 
-def write_report(report: dict[str, Any], out: Path) -> list[Path]:
+def write_report(report: StressReport, out: Path) -> list[Path]:
     """``STRESS.md``, ``stress.json`` and the heat maps into ``out``; the paths."""
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "STRESS.md", markdown(report))
-    write_json(out / "stress.json", report)
+    write_json(out / "stress.json", report.as_json())
     files = [out / "STRESS.md", out / "stress.json"]
-    for metric, label, unit in METRICS:
-        files.append(_heatmaps(report, out / f"stress_{metric}.png", metric, f"{label} ({unit})"))
+    for metric in METRICS:
+        label = f"{metric.label}, larger wheel" if metric.components else metric.label
+        unit = f" ({metric.unit})" if metric.unit and metric.unit != "1" else ""
+        files.append(_heatmaps(report, out / f"stress_{metric.name}.png", metric.name,
+                               f"{label}{unit}"))  # fmt: skip
     files.append(_heatmaps(report, out / "stress_outcome.png", None, "outcome"))
     return files
 
 
-def _heatmaps(report: Mapping[str, Any], path: Path, metric: str | None, label: str) -> Path:
+def _heatmaps(report: StressReport, path: Path, metric: str | None, label: str) -> Path:
     """One heat map per effect, controllers by severity: ``metric`` on a log scale, or
     (``None``) the outcome of each run."""
     from matplotlib.colors import ListedColormap, LogNorm
     from matplotlib.figure import Figure
 
-    effects = report["effects"]
-    ctrls = report["controllers"]
+    effects = report.effects
+    ctrls = report.controllers
     n = len(effects)
     cols = min(3, n)
     rows = math.ceil(n / cols)
@@ -550,11 +640,11 @@ def _heatmaps(report: Mapping[str, Any], path: Path, metric: str | None, label: 
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
     values = (
         [
-            c.get(metric, math.nan)
+            c.values.get(metric, math.nan)
             for e in effects.values()
-            for line in e["runs"].values()
+            for line in e.runs.values()
             for c in line
-            if c["status"] == "ok"
+            if c.status == "ok"
         ]
         if metric
         else []
@@ -566,39 +656,37 @@ def _heatmaps(report: Mapping[str, Any], path: Path, metric: str | None, label: 
     outcome_map = ListedColormap(["tab:green", "tab:orange", "tab:red", "lightgrey"])
     image = None
     for ax, (name, e) in zip(axes, effects.items(), strict=False):
-        grid = np.full((len(ctrls), len(e["severities"])), np.nan)
+        grid = np.full((len(ctrls), len(e.severities)), np.nan)
         for i, ctrl in enumerate(ctrls):
-            for j, cell in enumerate(e["runs"][ctrl]):
+            for j, cell in enumerate(e.runs[ctrl]):
                 if metric is None:
                     how = (
-                        _broken(cell, report["max_error_m"])
-                        if cell["status"] != "missing"
-                        else "missing"
+                        _broken(cell, report.max_error_m) if cell.status != "missing" else "missing"
                     )
                     grid[i, j] = {None: 0, "error": 1, "diverged": 2, "missing": 3}[how]
                     text = ["ok", "err", "div", "-"][int(grid[i, j])]
-                elif cell["status"] == "ok":
-                    grid[i, j] = cell[metric]
-                    text = f"{cell[metric]:.2g}"
+                elif cell.status == "ok":
+                    grid[i, j] = cell.values[metric]
+                    text = f"{cell.values[metric]:.2g}"
                 else:
-                    text = "div" if cell["status"] == "diverged" else cell["status"][:4]
+                    text = "div" if cell.status == "diverged" else cell.status[:4]
                 ax.text(j, i, text, ha="center", va="center", fontsize=7)
         if metric is None:
             ax.imshow(grid, cmap=outcome_map, vmin=-0.5, vmax=3.5, aspect="auto")
         else:
             image = ax.imshow(grid, cmap="viridis", norm=norm, aspect="auto")
-        ax.set_xticks(range(len(e["severities"])), [f"{v:g}" for v in e["severities"]], fontsize=7)
+        ax.set_xticks(range(len(e.severities)), [f"{v:g}" for v in e.severities], fontsize=7)
         ax.set_yticks(range(len(ctrls)), ctrls, fontsize=7)
-        unit = f" ({e['unit']})" if e["unit"] else ""
-        ax.set_title(f"{name}: {e['key']}{unit}", fontsize=8)
+        unit = f" ({e.unit})" if e.unit else ""
+        ax.set_title(f"{name}: {e.key}{unit}", fontsize=8)
     for ax in axes[n:]:
         ax.set_visible(False)
     if image is not None:
         fig.colorbar(image, ax=list(axes[:n]), label=label, shrink=0.8)
     what = "green ok, orange error beyond" if metric is None else label
     fig.suptitle(
-        f"{report['scenario']}: {what}"
-        + (f" {report['max_error_m']:g} m, red diverged" if metric is None else "")
+        f"{report.scenario}: {what}"
+        + (f" {report.max_error_m:g} m, red diverged" if metric is None else "")
         + "; severity grows to the right",
         fontsize=9,
     )
@@ -611,9 +699,13 @@ __all__ = [
     "EFFECTS",
     "MAX_ERROR_M",
     "METRICS",
+    "Breakdown",
+    "Cell",
     "Effect",
+    "EffectReport",
     "StressOptions",
     "StressOutcome",
+    "StressReport",
     "batch_options",
     "breakdown_table",
     "collect",

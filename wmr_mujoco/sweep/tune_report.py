@@ -47,6 +47,7 @@ from wmr_mujoco.analysis.claims import (
 )
 from wmr_mujoco.analysis.report import fmt_value as _f
 from wmr_mujoco.outputs import save_figure, text_file, write_json, write_text
+from wmr_mujoco.sim.summary import RANK
 from wmr_mujoco.sweep.plan import get_dotted, run_seed
 from wmr_mujoco.sweep.report import export_csv
 from wmr_mujoco.sweep.space import TERMS, plant_label
@@ -211,8 +212,8 @@ def plot_pareto(
     the spaces) and the best trial marked."""
     ok = [t for t in trials if t.feasible]
     panels = (
-        ("position_error_rms_last10s_m", "chattering_index"),
-        ("position_error_rms_last10s_m", "torque_peak_Nm"),
+        (RANK.name, "chattering_index"),
+        (RANK.name, "torque_peak_Nm"),
         ("tau_d_hat_relative_error", "tau_d_hat_spread"),
     )
     fig = _figure(13.0, 4.3)
@@ -247,11 +248,11 @@ def plot_pareto(
                 if max(values) > 10 * min(values) > 0:
                     scale("log")
                     _log_ticks(axis)
-        ax.set_xlabel(f"{kx} ({TERMS[kx][1]}), worst plant")
+        ax.set_xlabel(f"{kx} ({TERMS[kx].unit}), worst plant")
         ax.set_ylabel(
             "estimate error spread (worst / best plant)"
             if ky == "tau_d_hat_spread"
-            else f"{ky} ({TERMS[ky][1]}), worst plant"
+            else f"{ky} ({TERMS[ky].unit}), worst plant"
         )
         if pts:
             ax.legend(loc="best", fontsize=7)
@@ -330,7 +331,7 @@ def validate(
         seed = {**plant, **over}.get("sim.seed", run_seed(study.options.seed, plant))
         scn = study.base.with_overrides({**plant, **over, "sim.seed": seed})
         outcome = runner.run(scn, log=False)
-        summaries.append(dict(outcome.summary))
+        summaries.append(outcome.summary.as_json())
         name = f"p{i}"
         labels.append(name)
         res = outcome.result
@@ -639,7 +640,7 @@ def _row_cells(v: Validation, i: int) -> list[str]:
         return ["**diverged**", "-", "-", "-", "-", "-", "-"]
     return [
         "no",
-        _f(s.get("position_error_rms_last10s_m")),
+        _f(s.get(RANK.name)),
         _f(est["relative_error_rms"]) if est else "-",
         _f(est["gain"]) if est else "-",
         _f(est["lag_rad"]) if est else "-",

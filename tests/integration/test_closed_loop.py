@@ -295,9 +295,7 @@ def test_control_period_of_several_physics_steps_runs():
     scn = config.load("paper-disturbance", ["sim.duration=10", "sim.control_dt=0.002"])
     slow = runner.run(scn, plant="analytic").result
     assert len(slow) == len(res) // 2
-    assert _pos_rms(slow) == pytest.approx(
-        _pos_rms(res), rel=0.05
-    )
+    assert _pos_rms(slow) == pytest.approx(_pos_rms(res), rel=0.05)
 
 
 def test_disturbance_reaches_the_mujoco_wheels_not_the_controller():

@@ -225,7 +225,8 @@ def plugin_factory(name: str) -> ControllerFactory | None:
                 f"controller.type: plugin {name!r} (entry point {ep.value}) is not a "
                 f"factory: it names {type(factory).__name__}, not a function"
             )
-        return factory
+        found: Callable[[ControllerSpec], Controller] = factory
+        return found
     return None
 
 

@@ -425,11 +425,13 @@ class MujocoPlant:
 
     def wheel_angles(self) -> Array:
         """Hinge angles (rad) of the right and left wheels, shape ``(2,)``."""
-        return self.data.qpos[self._qpos_wheels].copy()
+        angles: Array = self.data.qpos[self._qpos_wheels].copy()
+        return angles
 
     def wheel_speeds(self) -> Array:
         """Hinge speeds (rad/s) of the right and left wheels, shape ``(2,)``."""
-        return self.data.qvel[self._qvel_wheels].copy()
+        speeds: Array = self.data.qvel[self._qvel_wheels].copy()
+        return speeds
 
     @property
     def heading(self) -> float:

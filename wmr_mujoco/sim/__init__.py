@@ -15,13 +15,12 @@
 
 from __future__ import annotations
 
+from wmr_mujoco.signals import Recorder, RecorderError
 from wmr_mujoco.sim.callback import MujocoControlCallback
 from wmr_mujoco.sim.options import SensorOptions, SimOptions, whole_multiple
 from wmr_mujoco.sim.simulate import (
     CHUNK,
     Member,
-    Recorder,
-    RecorderError,
     SimResult,
     simulate,
     simulate_population,

@@ -218,8 +218,8 @@ def _overload_borrowed() -> None:
     def strip(context: Any, builder: Any, ty: Any, val: Any) -> Any:
         if isinstance(ty, nbtypes.Array):
             ary = context.make_array(ty)(context, builder, value=val)
-            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
-            ary.parent = cgutils.get_null_value(ary.parent.type)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)  # type: ignore[no-untyped-call]
+            ary.parent = cgutils.get_null_value(ary.parent.type)  # type: ignore[no-untyped-call]
             return ary._getvalue()
         if isinstance(ty, nbtypes.BaseTuple):
             for i, item in enumerate(ty.types):  # type: ignore[attr-defined]
@@ -296,7 +296,8 @@ def specialised(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     types on every call (the chunks of one run).
     """
     signature = tuple(dispatcher.typeof_pyval(a) for a in args)
-    return dispatcher.compile(signature)
+    entry: Callable[..., Any] = dispatcher.compile(signature)
+    return entry
 
 
 def fast(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -349,7 +350,7 @@ def type_of(*values: Any) -> tuple[Any, ...]:
     """numba's types of ``values``: what a compiled call specialises on."""
     import numba
 
-    return tuple(numba.typeof(v) for v in values)
+    return tuple(numba.typeof(v) for v in values)  # type: ignore[no-untyped-call]
 
 
 def reference_sampler() -> Any:

@@ -186,7 +186,7 @@ def _leaf_sum(x: Array, lo: int, n: int) -> float:
     while i < n:
         res += x[lo + i]
         i += 1
-    return res
+    return float(res)
 
 
 def pairwise_sum(x: Array, lo: int, n: int) -> float:
@@ -219,7 +219,7 @@ def pairwise_sum(x: Array, lo: int, n: int) -> float:
             top += 1
             starts[top], sizes[top], opened[top] = a, half, False
             top += 1
-    return values[0]
+    return float(values[0])
 
 
 def _maximum(a: float, b: float) -> float:

@@ -15,9 +15,11 @@ from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NotRequired, TypedDict
 
 import mujoco
+import numpy as np
+from numpy.typing import NDArray
 
 from wmr_mujoco import __version__
 from wmr_mujoco import model as model_mod
@@ -285,13 +287,30 @@ def run(
     return RunOutcome(result, summary, out, files)
 
 
-def _recording_options(
-    scn: Scenario, parts: Parts, video: VideoOptions | None = None
-) -> dict[str, Any]:
+class SceneArgs(TypedDict):
+    """What the log and the live view draw the scene with (:func:`_recording_options`)."""
+
+    video: NotRequired[VideoOptions]
+    model_xml: str
+    model: Any  # MuJoCo's compiled model, or None for the recorder to compile model_xml
+    display_rate_hz: float
+    scene_rate_hz: float
+    d: float
+    reference_path: NDArray[np.float64]
+    tau_max: float
+
+
+class LogArgs(SceneArgs):
+    """A run log's recorder arguments (:func:`_log_args`): the scene's and the files'."""
+
+    metadata: dict[str, Any]
+    attachments: dict[str, bytes]
+
+
+def _recording_options(scn: Scenario, parts: Parts, video: VideoOptions | None = None) -> SceneArgs:
     """What the log and the live view draw the scene with (the reference path costs 500
     samples of the reference), and the camera's ``video`` if any."""
-    return {
-        **({"video": video} if video is not None else {}),
+    args: SceneArgs = {
         "model_xml": parts.model_xml,
         # The scene's shapes come from the compiled model: the MuJoCo plant's own, or (the
         # analytic plant) the recorder compiles the same MJCF.
@@ -302,6 +321,9 @@ def _recording_options(
         "reference_path": parts.reference.path(scn.sim.duration),
         "tau_max": scn.controller.torque.tau_max,
     }
+    if video is not None:
+        args["video"] = video
+    return args
 
 
 def run_population(
@@ -370,7 +392,7 @@ def _log_args(
     plant: str,
     scenario_text: str | None,
     video: VideoOptions | None = None,
-) -> dict[str, Any]:
+) -> LogArgs:
     """The metadata, attachments and scene of a run's log."""
     return {
         "metadata": metadata(scn, plant),

@@ -127,7 +127,7 @@ def _window(t: Array, lo: float, hi: float) -> NDArray[np.bool_]:
     return np.asarray((t >= lo - 1e-9) & (t < hi - 1e-9), dtype=bool)
 
 
-def claim_tracking(run: CaseRun, duration: float) -> dict[str, Any]:
+def claim_tracking(run: CaseRun, duration: float) -> dict[str, object]:
     """Tracking errors: first vs last 10 s, trend of the last window, 3 rad/s share."""
     sig = run.signals
     t = sig["t"]
@@ -188,7 +188,9 @@ def claim_estimate(run: CaseRun, duration: float) -> dict[str, Any]:
     return out
 
 
-def claim_torques(runs: Sequence[CaseRun], plant: str, *, base_label: str = "i") -> dict[str, Any]:
+def claim_torques(
+    runs: Sequence[CaseRun], plant: str, *, base_label: str = "i"
+) -> dict[str, object]:
     """Torques of each case ii corner against case i (t >= SKIP), total and net of tau_d.
 
     ``base_label`` names the run that plays case i's part (``wmr tune``: the first plant of

@@ -231,7 +231,7 @@ def logged_run(log_or_path: Log | str | os.PathLike[str]) -> LoggedRun:
 
 
 # --------------------------------------------------------------------------- (a) residual
-def _stats(residual: Array, measured: Array) -> dict[str, Any]:
+def _stats(residual: Array, measured: Array) -> dict[str, object]:
     """RMS, max |.| and normalised RMS per channel of ``(n, 2)`` arrays."""
     if len(residual) == 0:
         nan = [math.nan, math.nan]
@@ -444,7 +444,7 @@ def _difference(a: Any, b: Any) -> Any:
     return None
 
 
-def closed_loop(run: LoggedRun, model: DynamicModel) -> dict[str, Any]:
+def closed_loop(run: LoggedRun, model: DynamicModel) -> dict[str, object]:
     """Re-run the logged scenario on the analytic plant with ``model`` and compare.
 
     The run covers as many control steps as the log (``sim.duration`` is set to the logged
@@ -505,7 +505,7 @@ def validity(
     tau_d: Array | None = None,
     window: float = VALIDITY_WINDOW_S,
     threshold: float = VALIDITY_THRESHOLD_M,
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """How far the plant's analytic model drifts from the log, and from when (module
     docstring, (d)). ``run`` carries the torques the wheels received; ``loop`` is
     :func:`closed_loop` of the same model.
@@ -567,7 +567,7 @@ def validity(
 
 
 # --------------------------------------------------------------------------- eqs. 16-17
-def uncertainty(run: LoggedRun) -> dict[str, Any]:
+def uncertainty(run: LoggedRun) -> dict[str, object]:
     """The uncertainty of eq. 17 for the controller's nominal model against the plant, and
     the lumped term.
 
@@ -758,7 +758,7 @@ def compare_log(
     *,
     echo: bool = False,
     windows: Sequence[float] = (1.0, 5.0),
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """Compare a logged run with the three analytic models; write ``compare.json`` and PNGs.
 
     Args:

@@ -202,7 +202,7 @@ class Estimate:
         """Estimate minus truth (None without a truth)."""
         return None if self.truth is None else self.estimate - self.truth
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, object]:
         return {
             "unit": self.unit,
             "estimate": self.estimate,
@@ -251,7 +251,7 @@ class Identification:
     coriolis_check: dict[str, float] | None
     series: dict[str, Array] = field(default_factory=dict, repr=False, compare=False)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, object]:
         """The content of ``identify.json`` below its header: parameters by name first."""
         return {
             **{name: est.as_dict() for name, est in self.estimates.items()},
@@ -758,7 +758,7 @@ def batch_entries(
     *,
     params: Iterable[str] = DEFAULT_PARAMS,
     quadrature: Quadrature = "left",
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """The summary entries ``wmr batch --identify`` adds to a finished run's row: per
     estimated parameter ``identify_<name>_<unit>`` (estimate), ``..._ci95_<unit>`` (95 %
     half-width), ``..._error_<unit>`` (estimate minus truth), ``identify_<name>_covered``

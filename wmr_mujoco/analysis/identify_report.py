@@ -89,7 +89,7 @@ def identify_log(
     window: tuple[float | None, float | None] = (None, None),
     refinement: bool = True,
     echo: bool = False,
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """Identify the plant of the log at ``path`` and write the report (module docstring).
 
     Args:

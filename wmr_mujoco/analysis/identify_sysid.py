@@ -88,7 +88,7 @@ class Refinement:
     segments_s: tuple[float, ...] = ()
     residual_rms: float | None = None
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, object]:
         return {
             "ran": bool(self.estimates),
             "line": self.line,

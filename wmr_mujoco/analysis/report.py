@@ -619,7 +619,7 @@ def _kept(
     return {**summary, "control_dt_s": scn.sim.control_dt}, dict(log.signals())
 
 
-def _erratum_runs(duration: float) -> dict[str, Any]:
+def _erratum_runs(duration: float) -> dict[str, object]:
     """Case i on the analytic plant from d_hat(0) = 2 d under both laws of eq. 10."""
     scn = config.load("paper-disturbance").with_overrides({"sim.duration": duration})
     d_hat0 = 2.0 * scn.robot.d

@@ -252,7 +252,7 @@ def _check_loose(key: str, value: Any) -> Any:
 _DISTURBANCE_FNS: dict[str, Callable[..., Any]] = dist_mod.KINDS
 
 
-def _section(raw: dict[str, Any], key: str) -> dict[str, Any]:
+def _section(raw: dict[str, Any], key: str) -> dict[str, object]:
     """``raw[key]`` as a table (absent: empty); anything else is refused, naming the key."""
     value = raw.pop(key, {})
     if not isinstance(value, dict):
@@ -604,7 +604,7 @@ class OverrideChecker:
         check.check(_with_values(self.base.table, columns), self.base.limits)
 
 
-def _with_values(table: dict[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
+def _with_values(table: dict[str, Any], values: Mapping[str, Any]) -> dict[str, object]:
     """``table`` with the dotted keys set to ``values``, copying only the tables on the way."""
     out = dict(table)
     for key, value in values.items():
@@ -785,7 +785,7 @@ def bundled_text(name: str) -> str:
     return (resources.files("wmr_mujoco") / "scenarios" / f"{name}.toml").read_text("utf-8")
 
 
-def _parse_toml(text: str, where: str) -> dict[str, Any]:
+def _parse_toml(text: str, where: str) -> dict[str, object]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -172,7 +172,7 @@ def boolean(key: str, v: Any) -> bool:
     return v
 
 
-def any_table(key: str, v: Any) -> dict[str, Any]:
+def any_table(key: str, v: Any) -> dict[str, object]:
     """A free-form table of numbers, strings, booleans, lists and tables: what JSON can hold
     too (a run's options go into its log's metadata and a batch's run ids), so no dates."""
     if not isinstance(v, dict):
@@ -763,7 +763,7 @@ def flat_keys(schema: Schema, prefix: str = "") -> dict[str, Field]:
     return out
 
 
-def defaults(schema: Schema) -> dict[str, Any]:
+def defaults(schema: Schema) -> dict[str, object]:
     return {
         k: copy.deepcopy(v.default) if isinstance(v, Field) else defaults(v)
         for k, v in schema.items()

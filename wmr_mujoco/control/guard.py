@@ -167,7 +167,7 @@ class GuardedController:
         self._step = step + 1
         return clean
 
-    def adaptive_state(self) -> dict[str, Any]:
+    def adaptive_state(self) -> dict[str, object]:
         """The plugin's adaptive state, or what went wrong asking for it (for inspection
         only: it does not end a run)."""
         try:

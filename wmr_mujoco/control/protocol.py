@@ -64,7 +64,7 @@ class Controller(Protocol):
         """Torques for the measured ``pose`` of Pc and ``v`` of P0 at time ``t``."""
         ...
 
-    def adaptive_state(self) -> dict[str, Any]:
+    def adaptive_state(self) -> dict[str, object]:
         """The controller's adaptive state (e.g. ``d_hat``, ``tau_d_hat``), for inspection."""
         ...
 
@@ -130,6 +130,6 @@ class StepController:
         out, self.state = control_step(self.config, self.state, self.dt, t, pose, v, ref.row())
         return out
 
-    def adaptive_state(self) -> dict[str, Any]:
+    def adaptive_state(self) -> dict[str, object]:
         state = self.state
         return dict(state._asdict()) if hasattr(state, "_asdict") else {"state": state}

@@ -141,7 +141,7 @@ class TwoLoopController(StepController):
     def __init__(self, name: str, config: TwoLoop) -> None:
         super().__init__(name, config, initial)
 
-    def adaptive_state(self) -> dict[str, Any]:
+    def adaptive_state(self) -> dict[str, object]:
         s = self.state
         if isinstance(s.torque, SlidingModeState):
             return {

@@ -124,7 +124,7 @@ def plot_paths(kind: str = "paper") -> dict[str, list[str]]:
     return out
 
 
-def _plot(title: str, lines: tuple[PlotLine, ...]) -> dict[str, Any]:
+def _plot(title: str, lines: tuple[PlotLine, ...]) -> dict[str, object]:
     return {
         "foxglovePanelTitle": title,
         "paths": [
@@ -143,7 +143,7 @@ def _plot(title: str, lines: tuple[PlotLine, ...]) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _xy_plot() -> dict[str, Any]:
+def _xy_plot() -> dict[str, object]:
     title, x, ys = XY_PLOT
     config = _plot(title, ())
     # One x path for every line: each message holds (reference, robot) in each array,
@@ -162,13 +162,13 @@ def _xy_plot() -> dict[str, Any]:
     return config  # fmt: skip
 
 
-def _camera() -> dict[str, Any]:
+def _camera() -> dict[str, object]:
     return {"foxglovePanelTitle": "Camera following the robot (wmr run --video)",
             "cameraTopic": VIDEO_TOPIC, "enabledMarkerTopics": [], "synchronize": False,
             "mode": "fit", "smooth": True, "transformMarkers": False}  # fmt: skip
 
 
-def _three_d() -> dict[str, Any]:
+def _three_d() -> dict[str, object]:
     return {
         "foxglovePanelTitle": "Robot (follows base_link)",
         "cameraState": {
@@ -208,7 +208,7 @@ def _row(nodes: list[Any]) -> Any:
             "splitPercentage": 100 / len(nodes)}  # fmt: skip
 
 
-def layout(kind: str = "paper") -> dict[str, Any]:
+def layout(kind: str = "paper") -> dict[str, object]:
     """The layout as a dict (Foxglove's layout JSON): on the left the 3D panel, the camera
     and the XY plot; on the right the kind's plots, three to a column."""
     if kind not in KINDS:

@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -55,6 +55,9 @@ from wmr_mujoco.recording.scene import RobotGeometry, Scene, compile_model
 from wmr_mujoco.recording.video import VIDEO_TOPIC, VideoOptions, VideoRecorder
 from wmr_mujoco.recording.views import VIEW, view_values
 from wmr_mujoco.signals import SIGNALS, WIDTH, RecorderError
+
+if TYPE_CHECKING:
+    from foxglove import Schema
 
 __all__ = [
     "FORMAT",
@@ -88,7 +91,7 @@ def _geometry(model: Any, model_xml: str, d: float | None) -> RobotGeometry:
     return RobotGeometry.from_model(model if model is not None else compile_model(model_xml), d=d)
 
 
-def _visual_schemas(video: bool) -> dict[str, Any]:
+def _visual_schemas(video: bool) -> dict[str, Schema]:
     """The protobuf schemas of the channels whose messages come encoded, by topic."""
     from foxglove import Schema
     from foxglove.messages import CompressedImage, FrameTransforms, SceneUpdate

@@ -116,7 +116,9 @@ def _key(fn: Any) -> str:
     return f"{fn.__module__}.{fn.__qualname__}{line}"
 
 
-def reachable(*roots: Callable[..., Any], modules: frozenset[str] = frozenset()) -> dict[str, Any]:
+def reachable(
+    *roots: Callable[..., Any], modules: frozenset[str] = frozenset()
+) -> dict[str, object]:
     """Every object of the package (and of ``modules``, a plugin's) the compiled ``roots``
     use, by qualified name: functions (called by name from their module's globals,
     transitively), every implementation of a seam they call, the NamedTuple and IntEnum

@@ -548,7 +548,7 @@ def worst_of(row: Mapping[str, Any], spec: MetricSpec) -> float:
     return max(vals) if vals else math.nan
 
 
-def flatten(summary: Mapping[str, Any]) -> dict[str, Any]:
+def flatten(summary: Mapping[str, Any]) -> dict[str, object]:
     """A summary's JSON -> flat columns: ``[right, left]`` -> ``_right``/``_left``, objects ->
     ``_<key>``, other lists -> ``_<i>``, booleans -> 0/1, non-finite numbers -> ``None``.
     Keys it does not declare (a measure a job adds) are flattened the same way."""

@@ -262,7 +262,7 @@ class RunPlan:
     scenario: Scenario = field(default=_LazyScenario(), compare=False, repr=False)  # type: ignore[assignment]
     base: Scenario | None = field(default=None, compare=False, repr=False)
 
-    def __getstate__(self) -> dict[str, Any]:
+    def __getstate__(self) -> dict[str, object]:
         # What a worker receives: the scenario is made there when it can be.
         state = dict(self.__dict__)
         if state.get("base") is not None:
@@ -436,7 +436,7 @@ class Plan(Sequence[RunPlan]):
     def __len__(self) -> int:
         return self._len
 
-    def overrides(self, index: int) -> dict[str, Any]:
+    def overrides(self, index: int) -> dict[str, object]:
         """The overrides of run ``index`` (0 <= index < len), in ``--vary`` order."""
         combo, sample = divmod(index, self.n_samples)
         chosen: dict[str, Any] = {}
@@ -755,7 +755,7 @@ def _blame(spec: VarySpec, sample: int, exc: ScenarioError) -> ScenarioError:
 
 def definition_of(
     base: Scenario, specs: Sequence[VarySpec], *, samples: int | None, seed: int
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """What makes two batches the same (``--resume`` compares it): the resolved scenario
     (``--set`` and ``--plant`` applied), the specs, ``--samples`` and ``--seed``. The
     executor, the worker count and ``--save-logs`` do not count."""

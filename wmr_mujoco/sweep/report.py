@@ -59,7 +59,7 @@ def export_csv(rows: Sequence[Row], varied: Sequence[str], path: Path) -> Path:
 
 def summarize_batch(
     rows: Sequence[Row], varied: Sequence[str], definition: Mapping[str, Any], total: int
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """``summary.json``: counts by status, the worst ok run by the metric that ranks runs
     (:data:`~wmr_mujoco.sim.summary.RANK`), min/mean/median/max of each metric over ok runs,
     and the ids of diverged and failed runs."""
@@ -81,7 +81,7 @@ def summarize_batch(
     scored = [r for r in ok if finite_number(r.get(key))]
     worst = max(scored, key=lambda r: r[key]) if scored else None
 
-    def brief(r: Row) -> dict[str, Any]:
+    def brief(r: Row) -> dict[str, object]:
         return {"run_id": r["run_id"], **{k: r.get(k) for k in varied}}
 
     return {

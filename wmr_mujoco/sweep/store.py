@@ -285,7 +285,7 @@ class ResultStore:
         return json.loads(row[0]) if row else None
 
     @property
-    def definition(self) -> dict[str, Any]:
+    def definition(self) -> dict[str, object]:
         """The definition it was created for (:func:`~wmr_mujoco.sweep.plan.definition_of`)."""
         return dict(self._meta("definition") or {})
 

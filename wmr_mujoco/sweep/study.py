@@ -149,7 +149,7 @@ class Study:
             return self.options.sampler
         return "tpe" if len(self.objectives) == 1 else "nsga2"
 
-    def definition(self) -> dict[str, Any]:
+    def definition(self) -> dict[str, object]:
         """What makes two studies the same (``--resume`` compares it): the resolved
         scenario, spaces, sets, objectives, seed, batch and sampler; not the trial count,
         the executor or the workers."""
@@ -167,11 +167,11 @@ class Study:
             "sampler": self.sampler,
         }
 
-    def params_overrides(self, params: Mapping[str, Any]) -> dict[str, Any]:
+    def params_overrides(self, params: Mapping[str, Any]) -> dict[str, object]:
         """Scenario overrides of a trial's parameters (``[v, v]`` for a pair key)."""
         return {s.key: s.value(params[s.key]) for s in self.spaces}
 
-    def scenario_params(self) -> dict[str, Any] | None:
+    def scenario_params(self) -> dict[str, object] | None:
         """The scenario's own values as trial parameters, or None when one lies outside
         its space (or is a pair of unequal entries)."""
         out = {}
@@ -373,7 +373,7 @@ def read_study(source: str) -> dict[str, Any] | None:
 
 
 # --------------------------------------------------------------------------- the job
-def measure_estimate(plan: RunPlan, outcome: runner.RunOutcome) -> dict[str, Any]:
+def measure_estimate(plan: RunPlan, outcome: runner.RunOutcome) -> dict[str, object]:
     """The disturbance estimate over the last 10 s of a run that did not diverge, per
     wheel ``[right, left]``: its error RMS relative to the ``tau_d`` RMS and, with a
     sinusoid disturbance term, its gain error ``|gain - 1|`` and lag (rad) at the

@@ -99,7 +99,7 @@ def _sampler(optuna: Any, study: Study, n_trials: int) -> Any:
     return optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=10)
 
 
-def _distributions(optuna: Any, study: Study) -> dict[str, Any]:
+def _distributions(optuna: Any, study: Study) -> dict[str, object]:
     d = optuna.distributions
     out: dict[str, Any] = {}
     for s in study.spaces:
@@ -480,7 +480,7 @@ def _tell(ostudy: Any, trial: Any, tr: TrialResult) -> None:
     ostudy.tell(trial, list(tr.values))
 
 
-def _attrs(tr: TrialResult) -> dict[str, Any]:
+def _attrs(tr: TrialResult) -> dict[str, object]:
     worst = {k: (v if math.isfinite(v) else None) for k, v in tr.worst.items()}
     spread = tr.spread if math.isfinite(tr.spread) else None
     return {

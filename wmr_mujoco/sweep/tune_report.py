@@ -99,7 +99,7 @@ def write_outputs(
     return files
 
 
-def _trial_json(t: TrialResult) -> dict[str, Any]:
+def _trial_json(t: TrialResult) -> dict[str, object]:
     return {
         "number": t.number,
         "params": t.params,
@@ -468,7 +468,7 @@ def write_report(
     return [out / "REPORT.md", out / "report.json", fig]
 
 
-def _val_json(v: Validation) -> dict[str, Any]:
+def _val_json(v: Validation) -> dict[str, object]:
     return {
         "plants": v.plants,
         "summaries": v.summaries,
@@ -717,7 +717,7 @@ def _target_text(study: Study, own: Validation, tuned: Validation) -> str:
 
 def divergences(
     study: Study, trials: Sequence[TrialResult], rows: Sequence[Mapping[str, Any]]
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """What made trials infeasible: when and how their runs diverged, on which plants, and
     the range of each parameter over the feasible trials against the range tried."""
     by_id = {r["run_id"]: r for r in rows}

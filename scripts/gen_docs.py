@@ -257,21 +257,22 @@ def _docs_link(text: str) -> str:
     return re.sub(r"\]\((?!https?:|\.\./|#)", "](../", text)
 
 
-def metric_declarations() -> dict[str, tuple[str, str, str]]:
-    """Each key of ``summary.json`` every run writes: ``(unit, components, meaning)``, from
+def metric_declarations() -> dict[str, tuple[str, ...]]:
+    """Each key of ``summary.json`` every run writes: ``(unit, components, window, shows,
+    meaning)``, from
     their one declaration (:mod:`wmr_mujoco.sim.summary`); :func:`metrics_page` checks them
     against the keys a real run writes."""
     from wmr_mujoco.sim.summary import SPECS, rows_for_docs
 
-    return {k: (unit, comps, _docs_link(doc)) for k, unit, comps, doc in rows_for_docs()
+    return {k: (*rest, _docs_link(doc)) for k, *rest, doc in rows_for_docs()
             if SPECS[k].always}  # fmt: skip
 
 
-def conditional_metric_declarations() -> dict[str, tuple[str, str, str]]:
+def conditional_metric_declarations() -> dict[str, tuple[str, ...]]:
     """The keys of ``summary.json`` that only some runs write, as :func:`metric_declarations`."""
     from wmr_mujoco.sim.summary import SPECS, rows_for_docs
 
-    return {k: (unit, comps, _docs_link(doc)) for k, unit, comps, doc in rows_for_docs()
+    return {k: (*rest, _docs_link(doc)) for k, *rest, doc in rows_for_docs()
             if not SPECS[k].always}  # fmt: skip
 
 
@@ -293,13 +294,13 @@ def metrics_page() -> str:
             f"meanings of keys a run no longer writes: {stale}"
         )
     body = table(
-        ("key", "unit", "components", "meaning"),
+        ("key", "unit", "components", "window", "shows in", "meaning"),
         ((f"`{k}`", *declared[k]) for k in written),
     )
     body += section(
         "Written only by some runs",
         "Beside the keys above, a run that ended in one of these ways also holds:",
-        ("key", "unit", "components", "meaning"),
+        ("key", "unit", "components", "window", "shows in", "meaning"),
         ((f"`{k}`", *v) for k, v in conditional_metric_declarations().items()),
     )
     intro = (
@@ -312,7 +313,13 @@ def metrics_page() -> str:
         "objects (an event's window runs to the next event or the end). A "
         "non-finite value is written as `null`. A batch's `results.csv` flattens the pairs to "
         "columns `_right`, `_left`, `_u`, `_w`. The slip metrics are described with their "
-        "physics in [physics.md](../physics.md#slip)."
+        "physics in [physics.md](../physics.md#slip). *Shows in* names where a metric "
+        "appears beside `summary.json`, the store and `results.csv`: `table` the summary of "
+        "`wmr run` and the reproduction report, `plot` a batch's figures, `objective` a term "
+        "`wmr tune --objective` takes ([tune.md](../tune.md)), `compare` the closed-loop "
+        "differences of `wmr compare`, `stress` a heat map and a column of `wmr stress`, "
+        "`rank` the one metric that ranks runs (a batch's worst run, `wmr stress`'s tables "
+        "and its `--max-error`)."
     )
     return page("Summary metrics", intro, body)
 

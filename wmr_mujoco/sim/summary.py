@@ -577,15 +577,19 @@ def column_value(v: Any) -> Any:
     return v
 
 
-def rows_for_docs() -> list[tuple[str, str, str, str]]:
-    """``(key, unit, components, meaning)`` of every key of ``summary.json``, in order (the
-    reference docs' table): components as ``[right, left]`` (a list) or ``{u, w}`` (an
-    object)."""
+_SHOW_ORDER: tuple[Show, ...] = ("table", "plot", "objective", "compare", "stress", "rank")
+
+
+def rows_for_docs() -> list[tuple[str, str, str, str, str, str]]:
+    """``(key, unit, components, window, shows, meaning)`` of every key of ``summary.json``,
+    in order (the reference docs' table): components as ``[right, left]`` (a list) or
+    ``{u, w}`` (an object), the tables it shows in (:data:`Show`) comma-separated."""
     out = []
     for s in SUMMARY_KEYS:
         comps = ""
         if s.components:
             inner = ", ".join(s.components)
             comps = f"[{inner}]" if s.listed else f"{{{inner}}}"
-        out.append((s.name, s.unit, comps, s.doc))
+        shows = ", ".join(w for w in _SHOW_ORDER if w in s.shows)
+        out.append((s.name, s.unit, comps, s.window, shows, s.doc))
     return out

@@ -9,6 +9,7 @@ cluster with the same numbers as on the local pool.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -25,6 +26,9 @@ from wmr_mujoco.sweep.stress import (
     CONTROLLERS,
     DURATION_S,
     EFFECTS,
+    TRACKING,
+    Breakdown,
+    Cell,
     StressOptions,
     _breakdown,
     batch_options,
@@ -37,21 +41,22 @@ SHORT = 3.0
 
 
 def test_the_breakdown_is_the_first_severity_that_diverges_or_misses_the_error() -> None:
-    ok = {"status": "ok", "position_error_rms_last10s_m": 0.05}
-    bad = {"status": "ok", "position_error_rms_last10s_m": 0.2}
-    div = {"status": "diverged", "position_error_rms_last10s_m": math.nan}
+    err = TRACKING.name
+    ok = ("ok", {err: 0.05}, None)
+    bad = ("ok", {err: 0.2}, None)
+    div = ("diverged", {err: math.nan}, None)
+    late = ("diverged", {err: math.nan}, 12.5)
 
-    def line(*cells: dict[str, Any]) -> list[dict[str, Any]]:
-        return [{**c, "severity": i} for i, c in enumerate(cells)]
+    def line(*cells: tuple[str, dict[str, float], float | None]) -> list[Cell]:
+        return [Cell(i, status, values, None, at) for i, (status, values, at) in enumerate(cells)]
 
-    assert _breakdown(line(ok, ok, ok), 0.1) == {"severity": None, "how": "holds"}
-    assert _breakdown(line(ok, bad, div), 0.1) == {"severity": 1, "how": "error > 0.1 m"}
-    assert _breakdown(line(ok, div, bad), 0.1) == {"severity": 1, "how": "diverged"}
-    late = {**div, "duration_s": 12.5}
-    assert _breakdown(line(late), 0.1) == {"severity": 0, "how": "diverged at 12.5 s"}
-    assert _breakdown(line(ok, bad), 0.3) == {"severity": None, "how": "holds"}
-    nan = {"status": "ok", "position_error_rms_last10s_m": math.nan}
-    assert _breakdown(line(nan), 0.1)["severity"] == 0  # no number is no pass
+    assert _breakdown(line(ok, ok, ok), 0.1) == Breakdown(None, "holds")
+    assert _breakdown(line(ok, bad, div), 0.1) == Breakdown(1, "error > 0.1 m")
+    assert _breakdown(line(ok, div, bad), 0.1) == Breakdown(1, "diverged")
+    assert _breakdown(line(late), 0.1) == Breakdown(0, "diverged at 12.5 s")
+    assert _breakdown(line(ok, bad), 0.3) == Breakdown(None, "holds")
+    nan = ("ok", {err: math.nan}, None)
+    assert _breakdown(line(nan), 0.1).severity == 0  # no number is no pass
 
 
 def test_every_effect_grades_a_key_from_harmless_and_every_run_validates() -> None:
@@ -87,18 +92,23 @@ def test_the_report_holds_what_the_databases_hold(small: tuple[StressOptions, An
         effect = EFFECTS[name]
         rows = db_rows(options.out / name)
         assert len(rows) == len(effect.severities) * len(options.controllers)
-        report = outcome.report["effects"][name]
+        report = outcome.report.effects[name]
         for r in rows:
-            line = report["runs"][r["controller.type"]]
-            (cell,) = [c for c in line if c["severity"] == r[effect.key]]
-            assert cell["status"] == r["status"]
+            line = report.runs[r["controller.type"]]
+            (cell,) = [c for c in line if c.severity == r[effect.key]]
+            assert cell.status == r["status"]
             want = r["position_error_rms_last10s_m"]
             if r["status"] == "ok":
-                assert cell["position_error_rms_last10s_m"] == want
+                assert cell.tracking == want
                 peak = max(r["torque_peak_Nm_right"], r["torque_peak_Nm_left"])
-                assert cell["torque_peak_Nm"] == peak
-        for ctrl, line in report["runs"].items():
-            assert report["breakdown"][ctrl] == _breakdown(line, options.max_error)
+                assert cell.values["torque_peak_Nm"] == peak
+                assert cell.values["torque_energy_N2m2_s"] == r["torque_energy_N2m2_s"]
+        for ctrl, line in report.runs.items():
+            assert report.breakdown[ctrl] == _breakdown(line, options.max_error)
+    held = json.loads((options.out / "stress.json").read_text("utf-8"))
+    for name, e in outcome.report.effects.items():  # stress.json is the report
+        want_b = {c: {"severity": b.severity, "how": b.how} for c, b in e.breakdown.items()}
+        assert held["effects"][name]["breakdown"] == want_b
     text = (options.out / "STRESS.md").read_text("utf-8")
     assert "## First severity at which each controller breaks" in text
     assert "| `asmc` |" in text and "## encoder:" in text
@@ -110,11 +120,11 @@ def test_the_slope_reaches_the_wheels_and_the_encoder_quantization_the_torques(
     """The grading acts: peak torque grows with the slope (gravity's pull), and the
     coarsest encoder chatters more than exact velocities."""
     _, outcome = small
-    slope = outcome.report["effects"]["slope"]["runs"]["asmc"]
-    ok = [c for c in slope if c["status"] == "ok"]
-    assert ok[-1]["torque_peak_Nm"] > ok[0]["torque_peak_Nm"]
-    enc = outcome.report["effects"]["encoder"]["runs"]["asmc"]
-    assert enc[-1]["chattering_index"] > 5 * enc[0]["chattering_index"]
+    slope = outcome.report.effects["slope"].runs["asmc"]
+    ok = [c for c in slope if c.status == "ok"]
+    assert ok[-1].values["torque_peak_Nm"] > ok[0].values["torque_peak_Nm"]
+    enc = outcome.report.effects["encoder"].runs["asmc"]
+    assert enc[-1].values["chattering_index"] > 5 * enc[0].values["chattering_index"]
 
 
 def test_a_resumed_stress_run_runs_nothing_again(small: tuple[StressOptions, Any]) -> None:

@@ -126,12 +126,13 @@ def test_chattering_frequency_and_power_above_the_cut_off(accumulator: str) -> N
 
 def test_the_spectrum_is_that_of_the_samples_given() -> None:
     """Off a bin (40.5 Hz over 10 s is on one, 40.55 is not) the Hann window keeps the power
-    within 1 %; fewer than two samples or a cut-off at Nyquist have no answer."""
+    within 1 %; fewer than three samples or a cut-off at Nyquist have no answer."""
     t = np.arange(10_000) * DT
     freq, power = chattering_spectrum(0.3 * np.sin(2 * math.pi * 40.55 * t), DT)
     assert freq == pytest.approx(40.55, abs=0.1)
     assert power == pytest.approx(0.045, rel=1e-2)
     assert all(math.isnan(v) for v in chattering_spectrum(np.ones(1), DT))
+    assert all(math.isnan(v) for v in chattering_spectrum(np.zeros(2), DT))  # Hann of 2: 0
     assert all(math.isnan(v) for v in chattering_spectrum(t, DT, cutoff_hz=500.0))
 
 

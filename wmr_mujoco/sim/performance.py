@@ -106,11 +106,11 @@ def chattering_spectrum(
     The spectrum is that of ``x`` with its mean removed under a Hann window (so that the
     slow motion a window of a run cuts off mid-period does not leak above the cut-off), its
     one-sided bins ``2 |X_k|^2`` divided by ``n sum(w^2)``: by Parseval they add up to the mean
-    square of ``x``. NaN and NaN for fewer than two samples, a non-finite sample or a cut-off
-    not below the Nyquist frequency; NaN and that power when it is at most :data:`LEAKAGE` of
-    the whole."""
+    square of ``x``. NaN and NaN for fewer than three samples (a window of two is zero), a
+    non-finite sample or a cut-off not below the Nyquist frequency; NaN and that power when
+    it is at most :data:`LEAKAGE` of the whole."""
     n = len(x)
-    if n < 2 or not 0.0 < cutoff_hz < 0.5 / dt or not np.all(np.isfinite(x)):
+    if n < 3 or not 0.0 < cutoff_hz < 0.5 / dt or not np.all(np.isfinite(x)):
         return math.nan, math.nan
     w = np.hanning(n)
     power = np.abs(np.fft.rfft((x - np.mean(x)) * w)) ** 2

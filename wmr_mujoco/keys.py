@@ -215,7 +215,7 @@ def as_given(key: str, v: Any) -> Any:
     return v
 
 
-def any_table(key: str, v: Any) -> dict[str, Any]:
+def any_table(key: str, v: Any) -> dict[str, object]:
     """A free-form table of numbers, strings, booleans, lists and tables: what JSON can hold
     too (a run's options go into its log's metadata and a batch's run ids), so no dates."""
     if not isinstance(v, dict):

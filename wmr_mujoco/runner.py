@@ -5,18 +5,21 @@ This is what ``wmr run`` and each batch job call; the Python example in the READ
 
     from wmr_mujoco import config, runner
     outcome = runner.run(config.load("paper-disturbance"), out_dir="runs/example")
-    print(outcome.summary["position_error_rms_last10s_m"])
+    print(outcome.summary.metrics.position_error_rms_last10s_m)
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NotRequired, TypedDict
 
 import mujoco
+import numpy as np
+from numpy.typing import NDArray
 
 from wmr_mujoco import __version__
 from wmr_mujoco import model as model_mod
@@ -44,6 +47,8 @@ from wmr_mujoco.sim import (
     simulate,
     simulate_population,
 )
+from wmr_mujoco.sim.events import Event, scenario_events
+from wmr_mujoco.sim.summary import RunSummary
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,17 @@ class Parts:
     reference: PathReference
     disturbance: Disturbance
     model_xml: str
+    events: tuple[Event, ...] = ()
+
+
+def events_of(
+    scn: Scenario, reference: PathReference, disturbance: Disturbance
+) -> tuple[Event, ...]:
+    """The scenario's events after the start (:func:`~wmr_mujoco.sim.events.scenario_events`)."""
+    ph = scn.physics
+    return scenario_events(duration=scn.sim.duration, control_dt=scn.sim.control_dt,
+                           disturbance=disturbance, payload=ph.payload,
+                           regions=ph.ground.regions, reference=reference)  # fmt: skip
 
 
 def build_disturbance(scn: Scenario) -> Disturbance:
@@ -98,7 +114,9 @@ def build(scn: Scenario, *, plant: str | None = None) -> Parts:
     else:
         raise ValueError(f"--plant: expected mujoco or analytic, got {kind!r}")
     reference = reference_for(scn)
-    return Parts(the_plant, make_controller(scn.controller), reference, build_disturbance(scn), xml)
+    disturbance = build_disturbance(scn)
+    return Parts(the_plant, make_controller(scn.controller), reference, disturbance, xml,
+                 events_of(scn, reference, disturbance))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -106,7 +124,7 @@ class RunOutcome:
     """What :func:`run` produced."""
 
     result: SimResult
-    summary: dict[str, Any]
+    summary: RunSummary
     out_dir: Path | None
     files: list[Path]
 
@@ -247,6 +265,7 @@ def run(
                     recorders=recorders,
                     progress=progress,
                     compiled=compiled,
+                    events=parts.events,
                 )
                 log_error = result.recorder_error
         except RecorderError as exc:  # opening or closing the log: not the run's fault
@@ -255,7 +274,7 @@ def run(
             log_error = log_error or exc
         summary = _summary(scn, result, log_error)
         if out is not None:
-            write_json(out / "summary.json", summary)
+            write_json(out / "summary.json", summary.as_json())
             files.append(out / "summary.json")
     if log_error is not None:
         raise log_error
@@ -268,13 +287,30 @@ def run(
     return RunOutcome(result, summary, out, files)
 
 
-def _recording_options(
-    scn: Scenario, parts: Parts, video: VideoOptions | None = None
-) -> dict[str, Any]:
+class SceneArgs(TypedDict):
+    """What the log and the live view draw the scene with (:func:`_recording_options`)."""
+
+    video: NotRequired[VideoOptions]
+    model_xml: str
+    model: Any  # MuJoCo's compiled model, or None for the recorder to compile model_xml
+    display_rate_hz: float
+    scene_rate_hz: float
+    d: float
+    reference_path: NDArray[np.float64]
+    tau_max: float
+
+
+class LogArgs(SceneArgs):
+    """A run log's recorder arguments (:func:`_log_args`): the scene's and the files'."""
+
+    metadata: dict[str, Any]
+    attachments: dict[str, bytes]
+
+
+def _recording_options(scn: Scenario, parts: Parts, video: VideoOptions | None = None) -> SceneArgs:
     """What the log and the live view draw the scene with (the reference path costs 500
     samples of the reference), and the camera's ``video`` if any."""
-    return {
-        **({"video": video} if video is not None else {}),
+    args: SceneArgs = {
         "model_xml": parts.model_xml,
         # The scene's shapes come from the compiled model: the MuJoCo plant's own, or (the
         # analytic plant) the recorder compiles the same MJCF.
@@ -285,6 +321,9 @@ def _recording_options(
         "reference_path": parts.reference.path(scn.sim.duration),
         "tau_max": scn.controller.torque.tau_max,
     }
+    if video is not None:
+        args["video"] = video
+    return args
 
 
 def run_population(
@@ -324,7 +363,8 @@ def run_population(
                         files[i].append(out / "run.mcap")
                 members[i] = Member(parts.plant, parts.controller, parts.reference,
                                     parts.disturbance, scn.sim, recorders=recorders,
-                                    compiled=compiled, keep_signals=keep_signals)  # fmt: skip
+                                    compiled=compiled, keep_signals=keep_signals,
+                                    events=parts.events)  # fmt: skip
             except Exception as exc:
                 outcomes[i] = exc
         results = simulate_population(list(members.values()), threads=threads, progress=progress)
@@ -332,7 +372,7 @@ def run_population(
         scn, out = scenarios[i], dirs[i]
         summary = _summary(scn, result, result.recorder_error)
         if out is not None:
-            write_json(out / "summary.json", summary)
+            write_json(out / "summary.json", summary.as_json())
             files[i].append(out / "summary.json")
         outcomes[i] = RunOutcome(result, summary, out, files[i])
     late = noted()
@@ -352,7 +392,7 @@ def _log_args(
     plant: str,
     scenario_text: str | None,
     video: VideoOptions | None = None,
-) -> dict[str, Any]:
+) -> LogArgs:
     """The metadata, attachments and scene of a run's log."""
     return {
         "metadata": metadata(scn, plant),
@@ -365,9 +405,7 @@ def _log_args(
     }
 
 
-def _summary(scn: Scenario, result: SimResult, log_error: BaseException | None) -> dict[str, Any]:
+def _summary(scn: Scenario, result: SimResult, log_error: BaseException | None) -> RunSummary:
     """``summary.json`` of a run: the scenario's name, the result's summary, a log error."""
-    summary = {"scenario": scn.name, **result.summary}
-    if log_error is not None:
-        summary["log_error"] = str(log_error)
-    return summary
+    return dataclasses.replace(result.summary, scenario=scn.name,
+                               log_error=None if log_error is None else str(log_error))  # fmt: skip

@@ -244,7 +244,7 @@ SCHEMA: Schema = schema_of(ScenarioFile)
 ``reference`` and the disturbance terms are checked against their constructors)."""
 
 
-def defaults(schema: Schema) -> dict[str, Any]:
+def defaults(schema: Schema) -> dict[str, object]:
     return {
         k: copy.deepcopy(v.default) if isinstance(v, Field) else defaults(v)
         for k, v in schema.items()

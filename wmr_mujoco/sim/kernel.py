@@ -116,7 +116,9 @@ def _key(fn: Any) -> str:
     return f"{fn.__module__}.{fn.__qualname__}{line}"
 
 
-def reachable(*roots: Callable[..., Any], modules: frozenset[str] = frozenset()) -> dict[str, Any]:
+def reachable(
+    *roots: Callable[..., Any], modules: frozenset[str] = frozenset()
+) -> dict[str, object]:
     """Every object of the package (and of ``modules``, a plugin's) the compiled ``roots``
     use, by qualified name: functions (called by name from their module's globals,
     transitively), every implementation of a seam they call, the NamedTuple and IntEnum
@@ -218,8 +220,8 @@ def _overload_borrowed() -> None:
     def strip(context: Any, builder: Any, ty: Any, val: Any) -> Any:
         if isinstance(ty, nbtypes.Array):
             ary = context.make_array(ty)(context, builder, value=val)
-            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
-            ary.parent = cgutils.get_null_value(ary.parent.type)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)  # type: ignore[no-untyped-call]
+            ary.parent = cgutils.get_null_value(ary.parent.type)  # type: ignore[no-untyped-call]
             return ary._getvalue()
         if isinstance(ty, nbtypes.BaseTuple):
             for i, item in enumerate(ty.types):  # type: ignore[attr-defined]
@@ -296,7 +298,8 @@ def specialised(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     types on every call (the chunks of one run).
     """
     signature = tuple(dispatcher.typeof_pyval(a) for a in args)
-    return dispatcher.compile(signature)
+    entry: Callable[..., Any] = dispatcher.compile(signature)
+    return entry
 
 
 def fast(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -366,7 +369,7 @@ def _type_key(v: Any) -> Any:
         return (t, tuple(_type_key(x) for x in v))
     import numba
 
-    return (t, numba.typeof(v))
+    return (t, numba.typeof(v))  # type: ignore[no-untyped-call]
 
 
 def reference_sampler() -> Any:

@@ -29,6 +29,23 @@ with ``u_r = |p'|``, ``w_r = (x' y'' - y' x'') / |p'|^2``, ``u_r' = p'.p'' / |p'
 :class:`Path` objects give ``p`` and its first three derivatives analytically;
 :class:`PathReference` turns a path and ``d`` into a reference robot. ``phi_r`` is
 continuous in time (not wrapped to ``(-pi, pi]``): on a circle it grows without bound.
+
+A **soft start** of ``T`` seconds (scenario key ``reference.soft_start``; 0, the default,
+is none) starts the reference robot from rest: it runs the same reference on a clock of its
+own, ``sigma(t)``, whose rate rises smoothly from 0 to 1 over the first ``T`` seconds
+(:func:`soft_start_clock`) and is 1 after, ``sigma = t - T/2``. Every sample is the
+reference at ``sigma(t)`` with its velocities scaled by the rate and its accelerations by
+the chain rule::
+
+    q_r(t) = q(sigma),   v_r(t) = sigma' v(sigma),   v_r'(t) = sigma'' v(sigma) + sigma'^2 v'(sigma)
+
+so eq. 4 stays exact (``x_r' = sigma' x'(sigma) = u_r cos phi_r - d w_r sin phi_r``, and so
+for ``y_r`` and ``phi_r``) for any ``d``: the reference robot drives the same path with the
+same heading, only later. The rate ``3 s^2 - 2 s^3`` (``s = t / T``) has a continuous
+derivative, so ``v_r'`` has no jump where the ramp ends. What it is for: at t = 0 the
+command of eq. 9 is ``u_r cos e3 + k1 (...)``, a step from the robot at rest that the torque
+loop answers with a spike (``docs/mujoco.md#start-up-wheel-spin``); from a reference at rest
+only the ``k1``, ``k2`` terms of the initial error are left.
 """
 
 from __future__ import annotations
@@ -500,6 +517,30 @@ class Reference(Protocol):
         ...
 
 
+def soft_start_clock(t: float, ramp: float) -> tuple[float, float, float]:
+    """The reference's own clock under a soft start of ``ramp`` s (module docstring):
+    ``(sigma, sigma', sigma'')`` at time ``t`` (s, 1, 1/s); ``ramp > 0``.
+
+    ``sigma' = 3 s^2 - 2 s^3`` with ``s = t / ramp`` up to ``ramp``, then 1; ``sigma`` its
+    integral, ``ramp (s^3 - s^4 / 2)``, then ``t - ramp / 2``."""
+    if t >= ramp:
+        return t - 0.5 * ramp, 1.0, 0.0
+    s = t / ramp
+    s2 = s * s
+    return ramp * s2 * s * (1.0 - 0.5 * s), s2 * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s) / ramp
+
+
+def slowed(
+    sample: tuple[float, float, float, float, float, float, float], rate: float, accel: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """A reference sample ``(x_r, y_r, phi_r, u_r, w_r, u_r', w_r')`` taken at ``sigma`` on
+    a clock of rate ``sigma' = rate`` and ``sigma'' = accel``: the pose as it is, the
+    velocities times the rate, the accelerations by the chain rule (module docstring)."""
+    x, y, phi, u, w, u_dot, w_dot = sample
+    rate2 = rate * rate
+    return x, y, phi, rate * u, rate * w, accel * u + rate2 * u_dot, accel * w + rate2 * w_dot
+
+
 def reference_from_jet(
     jet: Jet,
     t: float,
@@ -557,6 +598,7 @@ class ReferenceTable(NamedTuple):
         path: the path's shape (:class:`SinusoidPath` ... :class:`SplinePath`).
         period, turn, inv_h, h, d, inv_d, phis, ws: the table's arguments of
             :func:`reference_from_jet`.
+        soft_start: the soft start's ramp (s), 0 for none (:func:`soft_start_clock`).
     """
 
     path: Any
@@ -568,17 +610,24 @@ class ReferenceTable(NamedTuple):
     inv_d: float
     phis: Array
     ws: Array
+    soft_start: float
 
 
 def reference_block(table: ReferenceTable, k0: int, dt: float, out: Any) -> None:
     """``out[i] = reference at (k0 + i) dt`` for every row of ``out`` ``(n, 7)``, compiled:
     the built-in path's jet (:func:`path_jet`) and the heading table."""
     tb = table
+    soft = tb.soft_start > 0.0
     for i in range(out.shape[0]):
         t = (k0 + i) * dt
+        rate = accel = 0.0
+        if soft:
+            t, rate, accel = soft_start_clock(t, tb.soft_start)
         jet = path_jet(tb.path, t)
         r = reference_from_jet(jet, t, tb.period, tb.turn, tb.inv_h, tb.h, tb.d, tb.inv_d,
                                tb.phis, tb.ws)  # fmt: skip
+        if soft:
+            r = slowed(r, rate, accel)
         for j in range(7):
             out[i, j] = r[j]
 
@@ -616,6 +665,7 @@ class PathReference:
         step_s: grid step (s) of the heading table, > 0.
         horizon_s: precompute the table up to this time (s) at construction instead of
             lazily; it is still extended beyond on demand.
+        soft_start: start from rest over this time (s), 0 for none (module docstring).
 
     Raises:
         ValueError: on bad arguments, if there is no periodic heading orbit, or if the
@@ -633,9 +683,13 @@ class PathReference:
         phi0: str | float = "auto",
         step_s: float = DEFAULT_STEP_S,
         horizon_s: float | None = None,
+        soft_start: float = 0.0,
     ) -> None:
         if not isinstance(path, Path):
             raise ValueError(f"path must be a Path, got {path!r}")
+        self.soft_start = _number("soft_start", soft_start)
+        if self.soft_start < 0.0:
+            raise ValueError(f"soft_start must be >= 0, got {soft_start!r}")
         self.curve = path
         self.name = path.name
         self.d = _number("d", d)
@@ -831,6 +885,9 @@ class PathReference:
             raise ValueError(f"t must be finite and >= 0, got {t!r}")
         if self._period is None and int(t * self._inv_h) + 1 >= len(self._phi):
             self._ensure(t)
+        if self.soft_start > 0.0:
+            t, rate, accel = soft_start_clock(t, self.soft_start)
+            return slowed(reference_from_jet(self.curve.jet(t), t, *self._table()), rate, accel)
         return reference_from_jet(self.curve.jet(t), t, *self._table())
 
     def _table(self) -> tuple[Any, ...]:
@@ -864,6 +921,7 @@ class PathReference:
         return ReferenceTable(
             shape, period, turn, inv_h, h, d, inv_d,
             np.array(self._phi, dtype=np.float64), np.array(self._w, dtype=np.float64),
+            self.soft_start,
         )  # fmt: skip
 
     def path(self, t_end: float, n: int = 500) -> Array:
@@ -873,7 +931,10 @@ class PathReference:
             raise ValueError(f"t_end must be >= 0, got {t_end!r}")
         if isinstance(n, bool) or not isinstance(n, int) or n < 2:
             raise ValueError(f"n must be an integer >= 2, got {n!r}")
-        return self.curve.evaluate(np.linspace(0.0, t_end, n))[:, 0, :]
+        times = np.linspace(0.0, t_end, n)
+        if self.soft_start > 0.0:
+            times = np.array([soft_start_clock(float(t), self.soft_start)[0] for t in times])
+        return self.curve.evaluate(times)[:, 0, :]
 
 
 # -- factory -----------------------------------------------------------------------------
@@ -884,7 +945,7 @@ _PATHS: dict[str, Callable[..., Path]] = {
     "line": line,
     "waypoints": waypoints,
 }
-_REFERENCE_OPTIONS = ("phi0", "step_s", "horizon_s")
+_REFERENCE_OPTIONS = ("phi0", "step_s", "horizon_s", "soft_start")
 
 
 def make_reference(kind: str, d: float, **kwargs: Any) -> PathReference:
@@ -892,7 +953,7 @@ def make_reference(kind: str, d: float, **kwargs: Any) -> PathReference:
 
     ``kwargs`` are the keyword arguments of the path constructor (:func:`sinusoid`,
     :func:`circle`, :func:`figure_eight`, :func:`line`, :func:`waypoints`) plus the options
-    ``phi0``, ``step_s``, ``horizon_s`` of :class:`PathReference`.
+    ``phi0``, ``step_s``, ``horizon_s``, ``soft_start`` of :class:`PathReference`.
 
     Raises:
         ValueError: naming the kind or argument on an unknown kind, an unknown argument, or a

@@ -20,6 +20,7 @@ from wmr_mujoco.reference import (
     ReferenceSample,
     make_reference,
     sinusoid,
+    soft_start_clock,
     waypoints,
 )
 from wmr_mujoco.sim.kernel import fast
@@ -287,3 +288,46 @@ def test_sample_rejects_negative_time() -> None:
             ref.sample(t)
     with pytest.raises(ValueError, match="n must be"):
         ref.path(1.0, n=1)
+
+
+SOFT = 4.0  # a soft start (s)
+
+
+@pytest.mark.parametrize(("kind", "d"), CASES)
+def test_a_soft_start_keeps_eq4_and_starts_from_rest(kind: str, d: float) -> None:
+    """A soft start is the same reference on a clock of its own: at rest at t = 0, eq. 4
+    and v_r' = d/dt v_r hold throughout the ramp, and after it the reference is the one
+    without a soft start, T/2 later (to the bit: the same samples at the same times)."""
+    ref = build(kind, d, soft_start=SOFT)
+    plain = shared(kind, d)
+    start = ref.sample(0.0)
+    np.testing.assert_array_equal(start.q, plain.sample(0.0).q)
+    np.testing.assert_array_equal(start.v, [0.0, 0.0])
+    np.testing.assert_array_equal(start.v_dot, [0.0, 0.0])  # sigma'' = 0 too: no jump
+    for t in [*np.linspace(0.05, SOFT - 0.05, 13), SOFT + 1e-4, *TIMES[TIMES > SOFT]]:
+        s = ref.sample(float(t))
+        expected = pose_rate(s.q[2], s.v[0], s.v[1], d)
+        np.testing.assert_allclose(central_difference(ref, "q", float(t)), expected, atol=1e-8)
+        np.testing.assert_allclose(central_difference(ref, "v", float(t)), s.v_dot, atol=1e-7)
+        if t >= SOFT:
+            later = plain.sample(float(t) - SOFT / 2)
+            for a, b in ((s.q, later.q), (s.v, later.v), (s.v_dot, later.v_dot)):
+                np.testing.assert_array_equal(a, b)
+        else:  # the reference at its own clock, slowed by the clock's rate; forwards
+            sigma, rate, _ = soft_start_clock(float(t), SOFT)
+            np.testing.assert_allclose(s.v, rate * plain.sample(sigma).v, rtol=1e-12)
+            assert s.v[0] > 0.0
+
+
+def test_a_soft_start_accelerates_smoothly_and_draws_the_same_path() -> None:
+    ref = make_reference("line", d=D, soft_start=SOFT)
+    speed = 0.2
+    for t in (0.5, 1.0, 2.0, 3.0, 3.9):
+        s = t / SOFT
+        assert ref.sample(t).v[0] == pytest.approx(speed * (3 * s**2 - 2 * s**3), rel=1e-12)
+    # The acceleration is continuous where the ramp ends (sigma'' -> 0).
+    assert ref.sample(SOFT - 1e-6).v_dot[0] == pytest.approx(0.0, abs=1e-6)
+    pts = ref.path(10.0, n=11)  # 10 s of a soft start cover 8 s of the path
+    np.testing.assert_allclose(pts[-1], make_reference("line", d=D).sample(8.0).q[:2])
+    with pytest.raises(ValueError, match="soft_start must be >= 0"):
+        make_reference("line", d=D, soft_start=-1.0)

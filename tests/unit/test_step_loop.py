@@ -220,6 +220,8 @@ def test_the_cache_key_covers_what_the_loop_inlines_and_nothing_else() -> None:
         ("figure_eight", 0.2, {}),
         ("line", 0.3, {"phi0": 0.4}),
         ("waypoints", 0.3, {"points": [[0, 0], [1, 0.5], [2, 0], [3, 1]]}),
+        ("sinusoid", 0.3, {"soft_start": 2.5}),
+        ("circle", 0.0, {"soft_start": 1.0}),
     ],
 )
 def test_compiled_reference_samples_are_sample_tuples(kind, d, options) -> None:

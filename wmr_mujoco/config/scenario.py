@@ -68,6 +68,7 @@ class ReferenceSpec:
     kind: str
     phi0: float | str
     options: dict[str, Any]
+    soft_start: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -279,7 +280,8 @@ def from_table(
     validate(raw, SCHEMA, "", table)
 
     # reference: kind first, then the kind's own keys
-    ref_fixed: dict[str, Any] = {k: ref_raw.pop(k) for k in ("kind", "phi0") if k in ref_raw}
+    fixed = ("kind", "phi0", "soft_start")
+    ref_fixed: dict[str, Any] = {k: ref_raw.pop(k) for k in fixed if k in ref_raw}
     validate(ref_fixed, SCHEMA["reference"], "reference.", table["reference"])
     kind = table["reference"]["kind"]
     path_fn = ref_mod._PATHS[kind]
@@ -447,7 +449,10 @@ def _checked_reference(table: dict[str, Any], limits: Limits) -> ReferenceSpec:
     d = float(table["robot"]["d"])
     r = table["reference"]
     ref = ReferenceSpec(
-        r["kind"], r["phi0"], {k: v for k, v in r.items() if k not in ("kind", "phi0")}
+        r["kind"],
+        r["phi0"],
+        {k: v for k, v in r.items() if k not in ("kind", "phi0", "soft_start")},
+        r["soft_start"],
     )
     frozen = _frozen(ref.options)
     _check_memory(table, ref, d, frozen, n_steps, delay_steps, limits)
@@ -733,7 +738,7 @@ def _reference_problem(kind: str, d: float, phi0: float | str, options: Any) -> 
     """Build the reference (:func:`reference_for`'s cache) so that bad path options fail
     during validation; the message, or ``None``."""
     try:
-        _cached_reference(kind, d, phi0, options, threading.get_ident())
+        _cached_reference(kind, d, phi0, options, 0.0, threading.get_ident())
     except (ValueError, TypeError, ArithmeticError) as exc:
         return str(exc)
     return None
@@ -741,13 +746,13 @@ def _reference_problem(kind: str, d: float, phi0: float | str, options: Any) -> 
 
 @functools.lru_cache(maxsize=256)
 def _cached_reference(
-    kind: str, d: float, phi0: float | str, options: Any, thread: int
+    kind: str, d: float, phi0: float | str, options: Any, soft_start: float, thread: int
 ) -> ref_mod.PathReference:
     # Per thread: a PathReference extends its heading table lazily, which two threads must
     # not do at once. Within a thread sharing is exact: its samples do not depend on what
     # was asked before (PathReference's docstring).
     del thread
-    return ref_mod.make_reference(kind, d=d, phi0=phi0, **dict(options))
+    return ref_mod.make_reference(kind, d=d, phi0=phi0, soft_start=soft_start, **dict(options))
 
 
 def reference_for(scn: Scenario) -> ref_mod.PathReference:
@@ -758,8 +763,9 @@ def reference_for(scn: Scenario) -> ref_mod.PathReference:
     """
     ref = scn.reference
     return _cached_reference(
-        ref.kind, scn.robot.d, ref.phi0, _frozen(ref.options), threading.get_ident()
-    )
+        ref.kind, scn.robot.d, ref.phi0, _frozen(ref.options), ref.soft_start,
+        threading.get_ident(),
+    )  # fmt: skip
 
 
 _DEFAULTS = defaults(SCHEMA)

@@ -665,6 +665,12 @@ SCHEMA: Schema = {
         "phi0": Field(
             "auto", "initial reference heading: auto, periodic, tangent or a number (rad)", heading
         ),
+        "soft_start": Field(
+            0.0,
+            "soft start (s): the reference robot starts from rest and reaches its speed over "
+            "this time, on the same path (eq. 4 kept exact); 0 = none, up to 600",
+            number(0.0, hi=600.0),
+        ),
         # Kind-specific keys are checked against the path's own signature (see _check_reference).
     },
     "disturbance": {

@@ -28,6 +28,8 @@ from wmr_mujoco.sweep.stress import (
     StressOptions,
     _breakdown,
     batch_options,
+    bracket,
+    failure_of,
     figure_names,
     run_stress,
 )
@@ -36,22 +38,53 @@ from wmr_mujoco.sweep.stress import (
 SHORT = 3.0
 
 
-def test_the_breakdown_is_the_first_severity_that_diverges_or_misses_the_error() -> None:
+def test_the_breakdown_is_the_first_severity_that_breaks_and_says_why() -> None:
     ok = {"status": "ok", "position_error_rms_last10s_m": 0.05}
     bad = {"status": "ok", "position_error_rms_last10s_m": 0.2}
-    div = {"status": "diverged", "position_error_rms_last10s_m": math.nan}
+    div = {"status": "diverged", "divergence_reason": "torque bound", "duration_s": 12.5}
+    effect = EFFECTS["slope"]
 
     def line(*cells: dict[str, Any]) -> list[dict[str, Any]]:
-        return [{**c, "severity": i} for i, c in enumerate(cells)]
+        out = []
+        for i, c in enumerate(cells):
+            why = failure_of(c, effect, 0.1)
+            out.append({**c, "severity": i, "broken": why and why.kind, "why": why and why.text})
+        return out
 
-    assert _breakdown(line(ok, ok, ok), 0.1) == {"severity": None, "how": "holds"}
-    assert _breakdown(line(ok, bad, div), 0.1) == {"severity": 1, "how": "error > 0.1 m"}
-    assert _breakdown(line(ok, div, bad), 0.1) == {"severity": 1, "how": "diverged"}
-    late = {**div, "duration_s": 12.5}
-    assert _breakdown(line(late), 0.1) == {"severity": 0, "how": "diverged at 12.5 s"}
-    assert _breakdown(line(ok, bad), 0.3) == {"severity": None, "how": "holds"}
+    assert _breakdown(line(ok, ok, ok))["how"] == "holds"
+    assert _breakdown(line(ok, bad, div)) == {
+        "severity": 1,
+        "how": "error bound",
+        "why": "error bound: position_error_rms_last10s_m 0.2 m > 0.1 m",
+    }
+    assert _breakdown(line(ok, div, bad)) == {
+        "severity": 1,
+        "how": "diverged",
+        "why": "diverged at 12.5 s: torque bound",
+    }
     nan = {"status": "ok", "position_error_rms_last10s_m": math.nan}
-    assert _breakdown(line(nan), 0.1)["severity"] == 0  # no number is no pass
+    assert _breakdown(line(nan))["severity"] == 0  # no number is no pass
+
+
+def test_bisection_brackets_the_break_between_the_last_hold_and_the_first_failure() -> None:
+    """Rows of one controller at graded frictions (milder is higher): the bracket is the
+    last friction that holds above the first that breaks, whatever the row order, and the
+    midpoints halve it (geometric for whole-number counts)."""
+    friction = EFFECTS["friction"]
+    key = friction.key
+
+    def row(mu: float, err: float, ctrl: str = "asmc") -> dict[str, Any]:
+        return {"controller.type": ctrl, key: mu, "status": "ok",
+                "position_error_rms_last10s_m": err}  # fmt: skip
+
+    rows = [row(0.1, 0.5), row(1.0, 0.01), row(0.15, 0.02), row(0.05, 0.9), row(0.5, 0.5, "smc")]
+    assert bracket(friction, rows, "asmc", 0.1) == (0.15, 0.1)
+    assert friction.midpoint(0.15, 0.1) == pytest.approx(0.125)
+    assert bracket(friction, [*rows, row(0.125, 0.03)], "asmc", 0.1) == (0.125, 0.1)
+    assert bracket(friction, rows[1:3], "asmc", 0.1) is None  # holds throughout
+    assert bracket(friction, rows[-1:], "smc", 0.1) is None  # breaks at once: nothing to refine
+    encoder = EFFECTS["encoder"]
+    assert encoder.midpoint(1024, 256) == 512 and encoder.midpoint(0, 65536) == 32768
 
 
 def test_every_effect_grades_a_key_from_harmless_and_every_run_validates() -> None:
@@ -98,9 +131,11 @@ def test_the_report_holds_what_the_databases_hold(small: tuple[StressOptions, An
                 peak = max(r["torque_peak_Nm_right"], r["torque_peak_Nm_left"])
                 assert cell["torque_peak_Nm"] == peak
         for ctrl, line in report["runs"].items():
-            assert report["breakdown"][ctrl] == _breakdown(line, options.max_error)
+            assert report["breakdown"][ctrl] == _breakdown(line)
+            for cell in line:
+                assert (cell["broken"] is None) == (cell["why"] is None)
     text = (options.out / "STRESS.md").read_text("utf-8")
-    assert "## First severity at which each controller breaks" in text
+    assert "## Where each controller breaks" in text
     assert "| `asmc` |" in text and "## encoder:" in text
 
 
@@ -127,7 +162,7 @@ def test_a_resumed_stress_run_runs_nothing_again(small: tuple[StressOptions, Any
         return result
 
     again = run_stress(StressOptions(**{**vars(options), "resume": True}), batch=counting)
-    assert ran == [0, 0]
+    assert len(ran) >= 2 and set(ran) == {0}  # the grid's batches and the bisection's
     assert again.report == outcome.report
 
 

@@ -30,12 +30,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from wmr_mujoco.config import ScenarioError, from_table, load, parse_set
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
-from wmr_mujoco.outputs import save_figure, write_json, write_text
-from wmr_mujoco.sweep import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BatchOptions, run_batch
+from wmr_mujoco.outputs import write_json, write_text
+from wmr_mujoco.sweep import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    BatchOptions,
+    failure,
+    run_batch,
+    stress_figures,
+)
 from wmr_mujoco.sweep.plan import (
     MAX_RUNS,
     get_dotted,
@@ -59,6 +65,17 @@ which is when the ice patch is crossed (x = 10-11.5 m, t = 49-57 s) and the payl
 released (t = 50 s)."""
 
 
+WINDOW_S = 10.0
+"""Length (s) of the windows of the metrics that judge a run."""
+LAST10S = "position_error_rms_last10s_m"
+BEFORE_LAST10S = "position_error_rms_before_last10s_m"
+WINDOWS: dict[str, str] = {
+    LAST10S: "last 10 s",
+    BEFORE_LAST10S: "the 10 s before the last 10 s",
+}
+"""The windows a stress run judges its runs over: summary metric -> the window in words."""
+
+
 @dataclass(frozen=True)
 class Effect:
     """One effect, graded.
@@ -73,6 +90,9 @@ class Effect:
         payload: the effect is a payload of ``key`` kg, placed and released as
             :meth:`vary` says: the batch varies the whole ``payload`` table, so that the
             mildest severity is no payload at all (a release of no payload is refused).
+        windows: the summary metrics (position error RMS over a window) that judge a run
+            against ``max_error``, the worst counting: windows in which the effect acts.
+        integer: the severities are whole numbers (refined between them geometrically).
     """
 
     name: str
@@ -82,19 +102,38 @@ class Effect:
     label: str
     sets: tuple[str, ...] = ()
     payload: bool = False
+    windows: tuple[str, ...] = (LAST10S,)
+    integer: bool = False
 
-    def vary(self, duration: float) -> str:
-        """The batch's ``--vary`` item for runs of ``duration`` (s)."""
+    def vary(self, duration: float, values: Sequence[Any] | None = None) -> str:
+        """The batch's ``--vary`` item for runs of ``duration`` (s), over ``values`` (the
+        severities by default)."""
+        values = self.severities if values is None else values
         if not self.payload:
-            return f"{self.key}={_values(self.severities)}"
+            return f"{self.key}={_values(values)}"
         tables = [
             f"{{mass = {m!r}, position = [{PAYLOAD_X!r}, 0.0], "
-            f"release = {RELEASE_AT * duration!r}}}"
+            f"release = {release_time(duration)!r}}}"
             if m > 0
             else f"{{mass = {m!r}}}"
-            for m in self.severities
+            for m in values
         ]
         return f"payload={','.join(tables)}"
+
+    def midpoint(self, a: Any, b: Any) -> Any:
+        """The severity halfway between ``a`` and ``b``: geometric (rounded) for whole
+        numbers above 0, else arithmetic."""
+        if self.integer:
+            if a > 0 and b > 0:
+                return round(math.sqrt(a * b))
+            return round((a + b) / 2)
+        return (float(a) + float(b)) / 2
+
+    def rank(self, severity: Any) -> float:
+        """How severe ``severity`` is, growing with the severity (whichever way the key
+        goes)."""
+        first, last = self.severities[0], self.severities[-1]
+        return float(severity) if last >= first else -float(severity)
 
     def severity(self, row: Mapping[str, Any]) -> Any:
         """The severity of a stored run (``None`` if not one of this effect's)."""
@@ -115,9 +154,20 @@ class Effect:
 
 PAYLOAD_X = -0.3
 """Where the payload effect places its payload: 0.3 m behind the axle (m)."""
-RELEASE_AT = 5.0 / 6.0
-"""When the payload effect releases its payload, as a fraction of the run: t = 50 s of the
-paper's 60 s, before the last 10 s that the tracking error is measured over."""
+
+
+def release_time(duration: float) -> float:
+    """When the payload effect releases its payload in a run of ``duration`` s: 10 s before
+    the end (50 s of the paper's 60 s), so that the window before the last 10 s measures
+    the error while it is carried and the last 10 s after the release; at half the run in
+    runs of 20 s or less."""
+    return max(duration - WINDOW_S, duration / 2)
+
+
+REFINE_STEPS = 3
+"""Bisection steps between the last grade that holds and the first that fails: the break
+is then located within 1/8 of the grid step (for whole-number severities, to the nearest
+whole number on a geometric scale)."""
 
 
 EFFECTS: dict[str, Effect] = {
@@ -147,8 +197,9 @@ EFFECTS: dict[str, Effect] = {
             "payload.mass",
             (0.0, 10.0, 20.0, 40.0, 60.0, 80.0),
             "kg",
-            "payload welded 0.3 m behind the axle, released at 5/6 of the run (50 s of 60 s)",
+            "payload welded 0.3 m behind the axle, released 10 s before the end (50 s of 60 s)",
             payload=True,
+            windows=(BEFORE_LAST10S, LAST10S),
         ),
         Effect(
             "motor",
@@ -164,6 +215,7 @@ EFFECTS: dict[str, Effect] = {
             (0, 65536, 16384, 4096, 1024, 256),
             "counts",
             "wheel encoder counts per revolution (0: exact velocity)",
+            integer=True,
         ),
     )
 }
@@ -294,6 +346,11 @@ def run_stress(
         code = max(code, outcome.exit_code)
         if outcome.exit_code == EXIT_INTERRUPTED:
             break
+    if code != EXIT_INTERRUPTED:
+        for effect, _ in plans:
+            code = max(code, refine(options, effect, batch))
+            if code == EXIT_INTERRUPTED:
+                break
     report = collect(options)
     files = write_report(report, options.out)
     if options.echo:
@@ -373,19 +430,131 @@ def _scalar(row: Mapping[str, Any], metric: str) -> float:
     return max(vals) if vals else math.nan
 
 
+def _rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    store = ResultStore.open(path)
+    try:
+        return store.rows()
+    finally:
+        store.close()
+
+
+def _refine_dir(options: StressOptions, effect: Effect, ctrl: str, step: int) -> Path:
+    return options.out / effect.name / "refine" / f"{ctrl}-{step}"
+
+
+def _refined_rows(options: StressOptions, effect: Effect, ctrl: str) -> list[dict[str, Any]]:
+    """The runs of ``ctrl``'s bisection so far, in step order."""
+    out = []
+    for step in range(1, REFINE_STEPS + 1):
+        out += _rows(_refine_dir(options, effect, ctrl, step) / "results.sqlite")
+    return out
+
+
+def failure_of(row: Mapping[str, Any], effect: Effect, max_error: float) -> failure.Failure | None:
+    """Why a run of ``effect`` breaks (:func:`~wmr_mujoco.sweep.failure.why_failed` over the
+    effect's windows), or None."""
+    return failure.why_failed(row, max_error=max_error, error_metrics=effect.windows)
+
+
+def bracket(
+    effect: Effect, rows: Sequence[Mapping[str, Any]], ctrl: str, max_error: float
+) -> tuple[Any, Any] | None:
+    """The last severity at which ``ctrl`` holds below the first at which it breaks, over
+    ``rows`` (grid and refinement runs); None if it holds throughout or breaks at once."""
+    seen = [
+        (effect.rank(sev), sev, failure_of(r, effect, max_error) is not None)
+        for r in rows
+        if r.get("controller.type") == ctrl and (sev := effect.severity(r)) is not None
+    ]
+    broken = [rank for rank, _, b in seen if b]
+    if not broken:
+        return None
+    first = min(broken)
+    holds = [(rank, sev) for rank, sev, b in seen if not b and rank < first]
+    if not holds:
+        return None
+    return max(holds)[1], next(sev for rank, sev, b in seen if b and rank == first)
+
+
+def refine(
+    options: StressOptions, effect: Effect, batch: Callable[[BatchOptions], Any] = run_batch
+) -> int:
+    """Bisect, for each controller, between the last grade that holds and the first that
+    breaks, :data:`REFINE_STEPS` times: one run per controller and step, each a batch of its
+    own in ``<effect>/refine/<controller>-<step>`` (``--resume`` finds them). The worst exit
+    code of those batches."""
+    code = EXIT_OK
+    grid = _rows(options.out / effect.name / "results.sqlite")
+    for ctrl in options.controllers:
+        for step in range(1, REFINE_STEPS + 1):
+            pair = bracket(effect, grid + _refined_rows(options, effect, ctrl), ctrl,
+                           options.max_error)  # fmt: skip
+            if pair is None:
+                break
+            mid = effect.midpoint(*pair)
+            if mid in pair:  # whole numbers: as fine as they go
+                break
+            out = _refine_dir(options, effect, ctrl, step)
+            base = batch_options(options, effect)
+            opts = BatchOptions(
+                scenario=base.scenario,
+                vary=[effect.vary(options.duration, [mid])],
+                sets=[*base.sets, f"controller.type={ctrl}"],
+                workers=options.workers,
+                scheduler=options.scheduler,
+                out=out,
+                resume=(out / "results.sqlite").is_file(),
+                plots=False,
+                progress=False,
+                echo=False,
+                max_runs=options.max_runs,
+            )
+            if options.echo:
+                print(
+                    f"wmr stress: {effect.name}: {ctrl} holds at {pair[0]:g}, breaks at "
+                    f"{pair[1]:g}; running {mid:g}",
+                    file=sys.stderr,
+                )
+            outcome = batch(opts)
+            code = max(code, outcome.exit_code)
+            if outcome.exit_code == EXIT_INTERRUPTED:
+                return code
+    return code
+
+
+def _refined(
+    options: StressOptions, effect: Effect, grid: Sequence[Mapping[str, Any]], ctrl: str
+) -> dict[str, Any] | None:
+    """Where the bisection located ``ctrl``'s break: the severities between which it lies,
+    how it breaks there, the runs it took."""
+    extra = _refined_rows(options, effect, ctrl)
+    pair = bracket(effect, [*grid, *extra], ctrl, options.max_error)
+    if pair is None:
+        return None
+    row = next(
+        r
+        for r in [*grid, *extra]
+        if r.get("controller.type") == ctrl and effect.severity(r) == pair[1]
+    )
+    why = failure_of(row, effect, options.max_error)
+    return {
+        "holds": pair[0],
+        "breaks": pair[1],
+        "resolution": abs(float(pair[1]) - float(pair[0])),
+        "kind": why.kind if why else None,
+        "why": why.text if why else None,
+        "runs": len(extra),
+    }
+
+
 def collect(options: StressOptions) -> dict[str, Any]:
     """The stress report from the effects' stores (what they hold so far)."""
     effects: dict[str, Any] = {}
     for name in options.effects:
         effect = EFFECTS[name]
-        path = options.out / name / "results.sqlite"
-        rows: list[dict[str, Any]] = []
-        if path.is_file():
-            store = ResultStore.open(path)
-            try:
-                rows = store.rows()
-            finally:
-                store.close()
+        rows = _rows(options.out / name / "results.sqlite")
         cells: dict[str, list[dict[str, Any]]] = {}
         for ctrl in options.controllers:
             line = []
@@ -400,10 +569,13 @@ def collect(options: StressOptions) -> dict[str, Any]:
                     continue
                 r = match[0]
                 cell: dict[str, Any] = {"severity": sev, "status": r["status"]}
-                for metric, _, _ in METRICS:
+                for metric in (*effect.windows, *(m for m, _, _ in METRICS)):
                     cell[metric] = _scalar(r, metric)
                 cell["divergence_reason"] = r.get("divergence_reason")
                 cell["duration_s"] = r.get("duration_s")
+                why = failure_of(r, effect, options.max_error)
+                cell["broken"] = why.kind if why else None
+                cell["why"] = why.text if why else None
                 line.append(cell)
             cells[ctrl] = line
         effects[name] = {
@@ -412,8 +584,10 @@ def collect(options: StressOptions) -> dict[str, Any]:
             "unit": effect.unit,
             "severities": list(effect.severities),
             "sets": list(effect.sets),
+            "windows": {w: WINDOWS[w] for w in effect.windows},
             "runs": cells,
-            "breakdown": {c: _breakdown(cells[c], options.max_error) for c in cells},
+            "breakdown": {c: _breakdown(cells[c]) for c in cells},
+            "refined": {c: _refined(options, effect, rows, c) for c in cells},
         }
     for name, note in replaced(options).items():
         effects[name]["replaces"] = note
@@ -421,43 +595,34 @@ def collect(options: StressOptions) -> dict[str, Any]:
         "scenario": str(options.scenario),
         "duration_s": options.duration,
         "max_error_m": options.max_error,
+        "refine_steps": REFINE_STEPS,
         "controllers": list(options.controllers),
         "effects": effects,
     }
 
 
-def _broken(cell: Mapping[str, Any], max_error: float) -> str | None:
-    """Why a run counts as broken (``diverged``, ``error``), or None."""
-    if cell["status"] in ("diverged", "error"):
-        return str(cell["status"])
-    err = cell.get("position_error_rms_last10s_m", math.nan)
-    if cell["status"] == "ok" and not err <= max_error:  # NaN counts as broken too
-        return "error"
-    return None
-
-
-def _breakdown(line: Sequence[Mapping[str, Any]], max_error: float) -> dict[str, Any]:
-    """The first severity at which the controller breaks, and how."""
+def _breakdown(line: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The first severity at which the controller breaks, the kind and why."""
     for cell in line:
         if cell["status"] == "missing":
-            return {"severity": None, "how": "missing"}
-        how = _broken(cell, max_error)
-        if how == "diverged":
-            at = cell.get("duration_s")
-            when = f" at {at:.3g} s" if isinstance(at, (int, float)) else ""
-            return {"severity": cell["severity"], "how": f"diverged{when}"}
-        if how is not None:
-            return {"severity": cell["severity"], "how": f"error > {max_error:g} m"}
-    return {"severity": None, "how": "holds"}
+            return {"severity": None, "how": "missing", "why": None}
+        if cell.get("broken") is not None:
+            return {"severity": cell["severity"], "how": cell["broken"], "why": cell["why"]}
+    return {"severity": None, "how": "holds", "why": None}
 
 
-def _cell_text(cell: Mapping[str, Any]) -> str:
-    if cell["status"] == "diverged":
-        at = cell.get("duration_s")
-        return f"div {at:.3g} s" if isinstance(at, (int, float)) else "div"
+_SHORT = {"start-up wheel spin": "spin", "diverged": "div", "failed": "failed"}
+
+
+def _cell_text(cell: Mapping[str, Any], windows: Sequence[str]) -> str:
+    kind = cell.get("broken")
     if cell["status"] != "ok":
-        return cell["status"]
-    return f"{cell['position_error_rms_last10s_m'] * 1e3:.3g}"
+        if kind not in _SHORT:
+            return str(cell["status"])
+        at = cell.get("duration_s")
+        return _SHORT[kind] + (f" {at:.3g} s" if isinstance(at, (int, float)) else "")
+    text = " / ".join(f"{cell[w] * 1e3:.3g}" for w in windows)
+    return text + (" (motor limit)" if kind == "motor limit" else "")
 
 
 def breakdown_table(report: Mapping[str, Any]) -> str:
@@ -474,9 +639,36 @@ def breakdown_table(report: Mapping[str, Any]) -> str:
         cells = []
         for e in effects.values():
             b = e["breakdown"][ctrl]
-            cells.append(b["how"] if b["severity"] is None else f"{b['severity']:g} ({b['how']})")
+            fine = e.get("refined", {}).get(ctrl)
+            if b["severity"] is None:
+                cells.append(b["how"])
+            elif fine is not None:
+                cells.append(f"{fine['holds']:.4g} to {fine['breaks']:.4g} ({fine['kind']})")
+            else:
+                cells.append(f"{b['severity']:g} ({b['how']})")
         lines.append(f"| `{ctrl}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def why_list(report: Mapping[str, Any]) -> list[str]:
+    """One line per controller and effect that breaks: where, and why (the run at the first
+    severity found to break)."""
+    out = []
+    for name, e in report["effects"].items():
+        for ctrl in report["controllers"]:
+            b, fine = e["breakdown"][ctrl], e.get("refined", {}).get(ctrl)
+            if b["severity"] is None:
+                continue
+            if fine is not None:
+                where = (
+                    f"holds at {fine['holds']:.4g}, breaks at {fine['breaks']:.4g} "
+                    f"({fine['runs']} bisection runs)"
+                )
+                why = fine["why"]
+            else:
+                where, why = f"breaks at {b['severity']:g}, the mildest grade", b["why"]
+            out.append(f"- {name}, `{ctrl}`: {where}: {why}")
+    return out
 
 
 def markdown(report: Mapping[str, Any]) -> str:
@@ -486,14 +678,23 @@ def markdown(report: Mapping[str, Any]) -> str:
         "",
         f"Scenario `{report['scenario']}`, {report['duration_s']:g} s per run; a controller "
         f"breaks where its run diverges or its tracking error (RMS of the position error over "
-        f"the last 10 s) exceeds {report['max_error_m']:g} m. Severities grow to the right. "
-        "A run that diverges in its first seconds fails during the start-up, when the paper's "
-        "torques spin the wheels (docs/physics.md#spin-up): there the outcome can change "
-        "from one severity to the next without a trend.",
+        f"each window of the effect's, the worst counting) exceeds {report['max_error_m']:g} m. "
+        "Severities grow to the right. Why a run breaks: `start-up wheel spin` (it diverged "
+        "after a wheel spun in the first seconds, the paper's initial error met with a step "
+        "of the reference speed: docs/physics.md#spin-up; `reference.soft_start` removes it, "
+        "and there the outcome can change from one severity to the next without a trend), "
+        "`diverged` (any other divergence, with the bound it crossed), `motor limit` (beyond "
+        "the error bound with a motor at its current limit), `error bound`.",
         "",
-        "## First severity at which each controller breaks",
+        "## Where each controller breaks",
+        "",
+        "Between the last grade that holds and the first that breaks, "
+        f"{report.get('refine_steps', 0)} bisection steps (one run each) locate the break; "
+        "the table gives the severities between which it lies, and how it breaks there.",
         "",
         breakdown_table(report),
+        "",
+        *why_list(report),
         "",
     ]
     for name, e in report["effects"].items():
@@ -506,13 +707,17 @@ def markdown(report: Mapping[str, Any]) -> str:
             + (f"; also set: {', '.join(f'`{s}`' for s in e['sets'])}" if e["sets"] else ""),
             "",
             *([f"Note: {e['replaces']}.", ""] if e.get("replaces") else []),
-            "Tracking error, last 10 s RMS (mm); `div T s`: diverged at T s.",
+            "Tracking error, RMS over "
+            + " / ".join(f"{w} (`{m}`)" for m, w in e.get("windows", WINDOWS).items())
+            + " (mm); `div T s`: diverged at T s; `spin T s`: diverged at T s after start-up "
+            "wheel spin.",
             "",
             "| controller | " + " | ".join(f"{v:g}" for v in sev) + " |",
             "|" + "---|" * (len(sev) + 1),
         ]
         for ctrl, line in e["runs"].items():
-            out.append(f"| `{ctrl}` | " + " | ".join(_cell_text(c) for c in line) + " |")
+            windows = list(e.get("windows", [LAST10S]))
+            out.append(f"| `{ctrl}` | " + " | ".join(_cell_text(c, windows) for c in line) + " |")
         out.append("")
     out += ["Heat maps: " + ", ".join(f"`{f}`" for f in figure_names()), ""]
     return "\n".join(out)
@@ -530,79 +735,10 @@ def write_report(report: dict[str, Any], out: Path) -> list[Path]:
     write_json(out / "stress.json", report)
     files = [out / "STRESS.md", out / "stress.json"]
     for metric, label, unit in METRICS:
-        files.append(_heatmaps(report, out / f"stress_{metric}.png", metric, f"{label} ({unit})"))
-    files.append(_heatmaps(report, out / "stress_outcome.png", None, "outcome"))
+        path = out / f"stress_{metric}.png"
+        files.append(stress_figures.heatmaps(report, path, metric, f"{label} ({unit})"))
+    files.append(stress_figures.heatmaps(report, out / "stress_outcome.png", None, "outcome"))
     return files
-
-
-def _heatmaps(report: Mapping[str, Any], path: Path, metric: str | None, label: str) -> Path:
-    """One heat map per effect, controllers by severity: ``metric`` on a log scale, or
-    (``None``) the outcome of each run."""
-    from matplotlib.colors import ListedColormap, LogNorm
-    from matplotlib.figure import Figure
-
-    effects = report["effects"]
-    ctrls = report["controllers"]
-    n = len(effects)
-    cols = min(3, n)
-    rows = math.ceil(n / cols)
-    fig = Figure(figsize=(4.6 * cols, 2.0 + 0.45 * len(ctrls) * rows), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
-    values = (
-        [
-            c.get(metric, math.nan)
-            for e in effects.values()
-            for line in e["runs"].values()
-            for c in line
-            if c["status"] == "ok"
-        ]
-        if metric
-        else []
-    )
-    finite = [v for v in values if math.isfinite(v) and v > 0]
-    norm = (
-        LogNorm(min(finite), max(finite)) if len(finite) > 1 and min(finite) < max(finite) else None
-    )
-    outcome_map = ListedColormap(["tab:green", "tab:orange", "tab:red", "lightgrey"])
-    image = None
-    for ax, (name, e) in zip(axes, effects.items(), strict=False):
-        grid = np.full((len(ctrls), len(e["severities"])), np.nan)
-        for i, ctrl in enumerate(ctrls):
-            for j, cell in enumerate(e["runs"][ctrl]):
-                if metric is None:
-                    how = (
-                        _broken(cell, report["max_error_m"])
-                        if cell["status"] != "missing"
-                        else "missing"
-                    )
-                    grid[i, j] = {None: 0, "error": 1, "diverged": 2, "missing": 3}[how]
-                    text = ["ok", "err", "div", "-"][int(grid[i, j])]
-                elif cell["status"] == "ok":
-                    grid[i, j] = cell[metric]
-                    text = f"{cell[metric]:.2g}"
-                else:
-                    text = "div" if cell["status"] == "diverged" else cell["status"][:4]
-                ax.text(j, i, text, ha="center", va="center", fontsize=7)
-        if metric is None:
-            ax.imshow(grid, cmap=outcome_map, vmin=-0.5, vmax=3.5, aspect="auto")
-        else:
-            image = ax.imshow(grid, cmap="viridis", norm=norm, aspect="auto")
-        ax.set_xticks(range(len(e["severities"])), [f"{v:g}" for v in e["severities"]], fontsize=7)
-        ax.set_yticks(range(len(ctrls)), ctrls, fontsize=7)
-        unit = f" ({e['unit']})" if e["unit"] else ""
-        ax.set_title(f"{name}: {e['key']}{unit}", fontsize=8)
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    if image is not None:
-        fig.colorbar(image, ax=list(axes[:n]), label=label, shrink=0.8)
-    what = "green ok, orange error beyond" if metric is None else label
-    fig.suptitle(
-        f"{report['scenario']}: {what}"
-        + (f" {report['max_error_m']:g} m, red diverged" if metric is None else "")
-        + "; severity grows to the right",
-        fontsize=9,
-    )
-    return save_figure(fig, path, dpi=100)
 
 
 __all__ = [
@@ -615,10 +751,14 @@ __all__ = [
     "StressOptions",
     "StressOutcome",
     "batch_options",
+    "bracket",
     "breakdown_table",
     "collect",
+    "failure_of",
     "markdown",
+    "refine",
     "run_stress",
     "validate",
+    "why_list",
     "write_report",
 ]

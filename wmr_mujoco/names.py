@@ -43,3 +43,14 @@ __all__ = [
     "PlantName",
     "Wheel",
 ]
+
+
+STRESS_DURATION_S = 60.0
+"""Simulated time (s) of each run of ``wmr stress`` (``--duration``), the paper's: the tracking
+error has settled by the last 10 s, which is when the ice patch is crossed (x = 10-11.5 m,
+t = 49-57 s) and the payload released (t = 50 s). Here, not in the stress module, so that the
+command line's help reads it without importing MuJoCo."""
+
+STRESS_MAX_ERROR_M = 0.1
+"""Tracking error (m, RMS over a window) beyond which ``wmr stress`` counts a controller as
+broken (``--max-error``; case i on the flat floor: 0.037 m with the paper's controller)."""

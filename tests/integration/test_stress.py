@@ -213,3 +213,12 @@ def test_the_cli_writes_the_report(tmp_path: Path) -> None:
     assert "| `asmc` |" in proc.stdout
     assert (tmp_path / "cli" / "STRESS.md").is_file()
     assert (tmp_path / "cli" / "payload" / "results.sqlite").is_file()
+
+
+def test_the_help_gives_the_code_s_defaults() -> None:
+    from wmr_mujoco.cli.parser import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    text = " ".join(sub.choices["stress"].format_help().split())  # type: ignore[attr-defined]
+    assert f"simulated s per run (default {DURATION_S:g})" in text
+    assert DURATION_S == 60.0 and f"(default {StressOptions().max_error:g})" in text

@@ -57,3 +57,11 @@ def test_the_worst_window_counts_and_a_missing_one_is_skipped() -> None:
     assert why_failed(none, max_error=0.1).kind == "error bound"  # type: ignore[union-attr]
     failed = why_failed({"status": "error", "error": "ValueError: x"}, max_error=0.1)
     assert failed is not None and failed.kind == "failed" and "ValueError: x" in failed.text
+
+
+def test_a_run_s_summary_reads_as_its_row() -> None:
+    """A summary holds pairs as ``[right, left]`` lists, a result row as two columns."""
+    summary = {"diverged": True, "duration_s": 1.5, "divergence_reason": "torque bound",
+               "slip_ratio_time_above_s": [0.0, 0.9]}  # fmt: skip
+    why = why_failed(summary)
+    assert why is not None and why.kind == "start-up wheel spin" and "0.9 s" in why.text

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from wmr_mujoco.names import STRESS_DURATION_S, STRESS_MAX_ERROR_M
+
 
 def _add_set(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -240,13 +242,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controllers", default=None, metavar="NAME,...", help="default: every built-in one"
     )
-    p.add_argument("--duration", type=float, default=None, help="simulated s per run (default 30)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help=f"simulated s per run (default {STRESS_DURATION_S:g})",
+    )
     p.add_argument(
         "--max-error",
         type=float,
         default=None,
         metavar="M",
-        help="tracking error (m, last 10 s RMS) beyond which a controller breaks (default 0.1)",
+        help="tracking error (m, RMS over each window of the effect's) beyond which a controller "
+        f"breaks (default {STRESS_MAX_ERROR_M:g})",
     )
     _add_set(p)
     _add_executors(p)

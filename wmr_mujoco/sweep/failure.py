@@ -54,9 +54,11 @@ def _number(v: Any) -> float:
 
 
 def metric(row: Mapping[str, Any], name: str) -> float:
-    """A summary metric of a result row: the larger wheel's of a pair (``name_right``,
-    ``name_left``), NaN where missing."""
-    vals = [_number(row.get(c)) for c in (name, f"{name}_right", f"{name}_left")]
+    """A summary metric of a result row or a run's summary: the larger wheel's of a pair
+    (``name_right`` and ``name_left``, or a ``[right, left]`` list), NaN where missing."""
+    own = row.get(name)
+    vals = [_number(v) for v in (own if isinstance(own, list) else [own])]
+    vals += [_number(row.get(f"{name}_{side}")) for side in ("right", "left")]
     finite = [v for v in vals if math.isfinite(v)]
     return max(finite) if finite else math.nan
 

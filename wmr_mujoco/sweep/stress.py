@@ -32,6 +32,8 @@ from typing import Any
 
 from wmr_mujoco.config import ScenarioError, from_table, load, parse_set
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
+from wmr_mujoco.names import STRESS_DURATION_S as DURATION_S
+from wmr_mujoco.names import STRESS_MAX_ERROR_M as MAX_ERROR_M
 from wmr_mujoco.outputs import write_json, write_text
 from wmr_mujoco.sweep import (
     EXIT_FAILED,
@@ -54,16 +56,6 @@ from wmr_mujoco.sweep.store import ResultStore
 
 CONTROLLERS: tuple[str, ...] = tuple(BUILTIN_CONTROLLERS)
 """The controllers stressed: every built-in one."""
-
-MAX_ERROR_M = 0.1
-"""Tracking error (m, RMS over the last 10 s) beyond which a controller counts as broken
-(case i on the flat floor: 0.037 m with the paper's controller)."""
-
-DURATION_S = 60.0
-"""Simulated time of each run, the paper's: the tracking error has settled by the last 10 s,
-which is when the ice patch is crossed (x = 10-11.5 m, t = 49-57 s) and the payload
-released (t = 50 s)."""
-
 
 WINDOW_S = 10.0
 """Length (s) of the windows of the metrics that judge a run."""

@@ -27,6 +27,7 @@ from wmr_mujoco.analysis.claims import WINDOW, Case, CaseRun, claim_estimate, di
 from wmr_mujoco.config import Scenario, ScenarioError, load
 from wmr_mujoco.names import PlantName
 from wmr_mujoco.sweep.executors import Job, RunJob
+from wmr_mujoco.sweep.failure import why_failed
 from wmr_mujoco.sweep.plan import (
     MAX_RUNS,
     RunPlan,
@@ -456,7 +457,8 @@ def evaluate(
     if failed:
         values = tuple(math.inf for _ in study.objectives)
         first = mine[failed[0]]
-        how = first.get("divergence_reason") or first.get("error") or first["status"]
+        what = why_failed(first)
+        how = what.text if what else first["status"]
         why = (
             f"{first['status']} on {len(failed)} of {len(mine)} plants; plant "
             f"{failed[0]} ({plant_label(study.plants[failed[0]])}): {how}"

@@ -47,6 +47,7 @@ from wmr_mujoco.analysis.claims import (
 )
 from wmr_mujoco.analysis.report import fmt_value as _f
 from wmr_mujoco.outputs import save_figure, text_file, write_json, write_text
+from wmr_mujoco.sweep.failure import why_failed
 from wmr_mujoco.sweep.plan import get_dotted, run_seed
 from wmr_mujoco.sweep.report import export_csv
 from wmr_mujoco.sweep.space import TERMS, plant_label
@@ -636,7 +637,8 @@ def _row_cells(v: Validation, i: int) -> list[str]:
     s = v.summaries[i]
     est = v.estimate[i]
     if s.get("diverged"):
-        return ["**diverged**", "-", "-", "-", "-", "-", "-"]
+        what = why_failed({**s, "status": "diverged"})
+        return [f"**{what.text if what else 'diverged'}**", "-", "-", "-", "-", "-", "-"]
     return [
         "no",
         _f(s.get("position_error_rms_last10s_m")),
@@ -730,12 +732,15 @@ def divergences(
     times = sorted(float(r["duration_s"]) for r in runs if r.get("duration_s") is not None)
     reasons: dict[str, int] = {}
     for r in runs:
-        why = str(r.get("divergence_reason") or r.get("error") or "?")
+        what = why_failed(r)
+        bound = str(r.get("divergence_reason") or r.get("error") or "?")
         key = (
             "torque bound"
-            if why.startswith("torque")
-            else ("position bound" if why.startswith("position") else why[:60])
+            if bound.startswith("torque")
+            else ("position bound" if bound.startswith("position") else bound[:60])
         )
+        if what is not None and what.kind == "start-up wheel spin":
+            key = f"{what.kind}, then the {key}"
         reasons[key] = reasons.get(key, 0) + 1
     plants: dict[str, int] = {}
     for t in bad:

@@ -16,7 +16,7 @@ import pytest
 from sweep_helpers import comparable, db_rows
 from tune_helpers import CONSTANT_TOML, SMALL, TRUE_TAU_D, StopAfter
 
-from wmr_mujoco import cli
+from wmr_mujoco import cli, config
 from wmr_mujoco.sweep import RunPlan, RunResult
 from wmr_mujoco.sweep.executors import execute_pool
 from wmr_mujoco.sweep.space import parse_objective, parse_param, parse_set_spec, plants_over
@@ -258,6 +258,15 @@ BASE = [
             "each value must be a list of 2",
         ),
         (["--param", "robot.m_c=uniform(10,20)"], "robot.m_c is also tuned"),
+        (  # a held-out plant that is a tuning plant (BASE's --over): the optimiser saw it
+            ["--param", "controller.torque.K_d=uniform(1,2)", "--holdout", "robot.m_c=20.0,45.0"],
+            "--holdout robot.m_c=20.0,45.0: plant m_c=45 is the tuning plant m_c=45 "
+            "(--over robot.m_c=15,45)",
+        ),
+        (  # within 1 % of one
+            ["--param", "controller.torque.K_d=uniform(1,2)", "--holdout", "robot.m_c=45.2"],
+            "plant m_c=45.2 lies within 1% (0.44%) of the tuning plant m_c=45",
+        ),
         (["--param", "controller.torque.K_d=uniform(1,2)", "--trials", "0"], "--trials 0"),
     ],
 )
@@ -270,6 +279,16 @@ def test_bad_input_is_one_line_exit_2_and_nothing_is_created(
     assert err.count("\n") == 1 and err.startswith("wmr tune: error: "), err
     assert expected in err
     assert not out.exists()
+
+
+def test_without_over_the_scenario_is_the_tuning_plant_a_holdout_may_not_repeat() -> None:
+    params = ["controller.torque.K_d=uniform(1,2)"]
+    with pytest.raises(config.ScenarioError, match=r"plant m_c=45 is the tuning plant scenario"):
+        make_study(TuneOptions(scenario="paper-uncertain", params=params,
+                               holdout=["robot.m_c=45.0"]))  # fmt: skip
+    far = make_study(TuneOptions(scenario="paper-uncertain", params=params,
+                                 holdout=["robot.m_c=45.5"]))  # fmt: skip
+    assert far.holdout_plants == ({"robot.m_c": 45.5},)
 
 
 def test_resume_with_another_studys_settings_is_refused(

@@ -249,9 +249,78 @@ def make_study(options: TuneOptions) -> Study:
     check_plants(base, plants, over, "--over", each=unmeasured.check)
     held = plants_union(holdout)
     check_plants(base, held, holdout, "--holdout")
+    check_unseen(base, plants, over, holdout)
     return Study(
         base, tuple(spaces), over, holdout, tuple(plants), tuple(held), objectives, options
     )
+
+
+HOLDOUT_DISTANCE = 0.01
+"""How far a held-out plant must lie from every tuning plant: some number of its scenario
+differs from the tuning plant's by more than 1 % (relative), or some other value differs.
+Nearer, the plant is one the optimiser saw, and is refused."""
+
+
+def _leaves(value: Any, prefix: str = "") -> dict[str, Any]:
+    """A scenario table as ``{dotted key: value}``, list items by index."""
+    if isinstance(value, Mapping):
+        items: Any = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    else:
+        return {prefix: value}
+    out: dict[str, Any] = {}
+    for k, v in items:
+        out.update(_leaves(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def plant_distance(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
+    """How far apart two resolved scenario tables are: the largest relative difference
+    ``|x - y| / max(|x|, |y|)`` of their numbers, ``inf`` if any other value (or key)
+    differs, 0 for equal tables."""
+    la, lb = _leaves(a), _leaves(b)
+    if la.keys() != lb.keys():
+        return math.inf
+    worst = 0.0
+    for key, x in la.items():
+        y = lb[key]
+        if x == y:
+            continue
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (x, y))
+        if not numbers:
+            return math.inf
+        worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+    return worst
+
+
+def check_unseen(
+    base: Scenario,
+    plants: Sequence[Mapping[str, Any]],
+    over: Sequence[SetSpec],
+    holdout: Sequence[SetSpec],
+) -> None:
+    """Refuse a held-out plant that is a tuning plant, or within :data:`HOLDOUT_DISTANCE`
+    of one (its resolved scenario, the seed aside): :class:`ScenarioError` naming both."""
+    if not holdout:
+        return
+    tuned = [(p, base.with_overrides(dict(p)).table) for p in plants]
+    where = " ".join(f"--over {s.text}" for s in over) or "the scenario itself"
+    for spec in holdout:
+        for vals in spec.values:
+            h = dict(zip(spec.keys, vals, strict=True))
+            table = base.with_overrides(h).table
+            for p, other in tuned:
+                dist = plant_distance(table, other)
+                if dist <= HOLDOUT_DISTANCE:
+                    how = (
+                        "is" if dist == 0 else f"lies within {HOLDOUT_DISTANCE:.0%} ({dist:.2%}) of"
+                    )
+                    raise ScenarioError(
+                        f"--holdout {spec.text}: plant {plant_label(h)} {how} the tuning "
+                        f"plant {plant_label(p)} ({where}): a held-out plant must be one the "
+                        f"optimiser never saw, more than {HOLDOUT_DISTANCE:.0%} from each"
+                    )
 
 
 def check_size(options: TuneOptions, over: Sequence[SetSpec], holdout: Sequence[SetSpec]) -> int:

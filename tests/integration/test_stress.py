@@ -1,4 +1,4 @@
-"""``wmr stress`` (issue 14, point 7): every built-in controller over graded severities of
+"""``wmr stress``: every built-in controller over graded severities of
 each effect, on the batch engine, and its report.
 
 Known truths: the report is what the batches' databases hold (a run's error and status
@@ -222,3 +222,95 @@ def test_the_help_gives_the_code_s_defaults() -> None:
     text = " ".join(sub.choices["stress"].format_help().split())  # type: ignore[attr-defined]
     assert f"simulated s per run (default {DURATION_S:g})" in text
     assert DURATION_S == 60.0 and f"(default {StressOptions().max_error:g})" in text
+
+
+# --------------------------------------------------------------------------- at full length
+@pytest.fixture(scope="module")
+def full(tmp_path_factory: pytest.TempPathFactory) -> tuple[StressOptions, Any]:
+    """The paper's controller over the three effects that act late in a run (the ice patch
+    at t = 49-57 s, the payload's release 10 s before the end, the motors' current limit
+    against the disturbance), at the default 60 s."""
+    out = tmp_path_factory.mktemp("stress") / "full"
+    options = StressOptions(effects=("friction", "payload", "motor"), controllers=("asmc",),
+                            out=out, progress=False)  # fmt: skip
+    assert options.duration == DURATION_S == 60.0
+    return options, run_stress(options)
+
+
+@pytest.mark.slow
+def test_ice_breaks_the_paper_s_controller_on_the_patch_located_by_bisection(
+    full: tuple[StressOptions, Any],
+) -> None:
+    """Friction leaves the error as it is until the wheels lose their grip on the patch:
+    the runs that break diverge after the robot reached it (x = 10 m at about 49 s), not
+    before, and the bisection narrows the break to 1/8 of the grid step around it."""
+    options, outcome = full
+    e = outcome.report["effects"]["friction"]
+    line = e["runs"]["asmc"]
+    holding = [c for c in line if c["broken"] is None]
+    assert len(holding) >= 2
+    first = holding[0]["position_error_rms_last10s_m"]
+    for c in holding:
+        assert c["position_error_rms_last10s_m"] == pytest.approx(first, rel=0.02)
+    broken = [c for c in line if c["broken"] is not None]
+    assert broken and all(c["broken"] == "diverged" and c["duration_s"] > 45.0 for c in broken)
+    fine = e["refined"]["asmc"]
+    sev = list(EFFECTS["friction"].severities)
+    step = abs(sev[sev.index(broken[0]["severity"]) - 1] - broken[0]["severity"])
+    assert fine["runs"] == 3 and fine["resolution"] == pytest.approx(step / 8)
+    assert (
+        broken[0]["severity"]
+        <= fine["breaks"]
+        < fine["holds"]
+        <= sev[sev.index(broken[0]["severity"]) - 1]
+    )
+    assert "diverged at" in fine["why"]
+    text = (options.out / "STRESS.md").read_text("utf-8")
+    assert f"holds at {fine['holds']:.4g}, breaks at {fine['breaks']:.4g}" in text
+
+
+@pytest.mark.slow
+def test_the_motor_breaks_where_its_current_limit_is_reached(
+    full: tuple[StressOptions, Any],
+) -> None:
+    """With 30 A the motor never reaches its limit; each run that breaks has a motor at its
+    driver's limit (the peak current is the limit), and the bisection says so."""
+    _, outcome = full
+    e = outcome.report["effects"]["motor"]
+    rows = db_rows(full[0].out / "motor")
+    peak = {
+        r["motor.current_limit"]: max(
+            r["motor_current_peak_A_right"], r["motor_current_peak_A_left"]
+        )
+        for r in rows
+    }
+    assert peak[30.0] < 30.0
+    broken = [c for c in e["runs"]["asmc"] if c["broken"] is not None]
+    assert broken
+    for c in broken:
+        assert peak[c["severity"]] == pytest.approx(c["severity"], rel=1e-6)
+    fine = e["refined"]["asmc"]
+    assert fine is not None and fine["runs"] == 3
+    assert "A at the" in fine["why"] or fine["kind"] == "diverged"
+
+
+@pytest.mark.slow
+def test_the_payload_costs_error_while_carried_and_none_after_the_release(
+    full: tuple[StressOptions, Any],
+) -> None:
+    """The payload effect is judged over two windows: the 10 s before the last (carried,
+    released 10 s before the end) and the last 10 s (after the release). 80 kg behind the
+    axle raises the error while it is carried; once released the error is the unloaded
+    run's again."""
+    options, outcome = full
+    e = outcome.report["effects"]["payload"]
+    assert list(e["windows"]) == ["position_error_rms_before_last10s_m",
+                                  "position_error_rms_last10s_m"]  # fmt: skip
+    line = {c["severity"]: c for c in e["runs"]["asmc"]}
+    none, heavy = line[0.0], line[80.0]
+    carried = "position_error_rms_before_last10s_m"
+    assert heavy[carried] > 1.1 * none[carried]
+    after = "position_error_rms_last10s_m"
+    assert heavy[after] == pytest.approx(none[after], rel=0.02)
+    text = (options.out / "STRESS.md").read_text("utf-8")
+    assert "the 10 s before the last 10 s (`position_error_rms_before_last10s_m`)" in text

@@ -437,10 +437,12 @@ def _refine_dir(options: StressOptions, effect: Effect, ctrl: str, step: int) ->
 
 
 def _refined_rows(options: StressOptions, effect: Effect, ctrl: str) -> list[dict[str, Any]]:
-    """The runs of ``ctrl``'s bisection so far, in step order."""
+    """The runs of ``ctrl``'s bisection so far, in step order (their batches set the
+    controller rather than vary it: the rows are given its column)."""
     out = []
     for step in range(1, REFINE_STEPS + 1):
-        out += _rows(_refine_dir(options, effect, ctrl, step) / "results.sqlite")
+        rows = _rows(_refine_dir(options, effect, ctrl, step) / "results.sqlite")
+        out += [{**r, "controller.type": ctrl} for r in rows]
     return out
 
 
@@ -613,7 +615,7 @@ def _cell_text(cell: Mapping[str, Any], windows: Sequence[str]) -> str:
             return str(cell["status"])
         at = cell.get("duration_s")
         return _SHORT[kind] + (f" {at:.3g} s" if isinstance(at, (int, float)) else "")
-    text = " / ".join(f"{cell[w] * 1e3:.3g}" for w in windows)
+    text = " / ".join(f"{cell[w] * 1e3:.3g}" if math.isfinite(cell[w]) else "-" for w in windows)
     return text + (" (motor limit)" if kind == "motor limit" else "")
 
 

@@ -54,3 +54,8 @@ command line's help reads it without importing MuJoCo."""
 STRESS_MAX_ERROR_M = 0.1
 """Tracking error (m, RMS over a window) beyond which ``wmr stress`` counts a controller as
 broken (``--max-error``; case i on the flat floor: 0.037 m with the paper's controller)."""
+
+STRESS_REFINE_STEPS = 3
+"""Bisection steps of ``wmr stress`` between the last grade that holds and the first that
+fails, one run each: the break is then located within 1/8 of the grid step (for
+whole-number severities, to the nearest whole number on a geometric scale)."""

@@ -117,9 +117,9 @@ def test_a_byte_order_mark_is_not_an_invalid_statement(
         (["--controllers", "asmc,asmc"],
          "wmr stress: error: --controllers asmc,asmc: asmc is named twice"),
         (["--max-runs", "10"],
-         "wmr stress: error: a stress run of 148 runs (6 effects x 4 controllers x their "
-         "severities), more than the limit of 10 runs of a stress run (raise it with "
-         "--max-runs N)"),
+         "wmr stress: error: a stress run of up to 220 runs (6 effects x 4 controllers x their "
+         "severities and 3 bisection runs), more than the limit of 10 runs of a stress run "
+         "(raise it with --max-runs N)"),
         (["--effects", "payload", "--set", "payload.mass=5"],
          "wmr stress: error: --set payload.mass: the payload effect sets payload itself; drop "
          "the --set, or the effect (--effects)"),

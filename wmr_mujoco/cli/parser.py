@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from wmr_mujoco.names import STRESS_DURATION_S, STRESS_MAX_ERROR_M
+from wmr_mujoco.names import STRESS_DURATION_S, STRESS_MAX_ERROR_M, STRESS_REFINE_STEPS
 
 
 def _add_set(p: argparse.ArgumentParser) -> None:
@@ -260,7 +260,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_executors(p)
     p.add_argument("--out", default=None, help="output folder (default: a new one under stress/)")
     p.add_argument("--resume", action="store_true", help="complete the stress run in --out")
-    _add_max_runs(p, "a stress run (effects x controllers x severities)")
+    _add_max_runs(
+        p,
+        "a stress run (effects x controllers x severities and "
+        f"{STRESS_REFINE_STEPS} bisection runs)",
+    )
 
     p = sub.add_parser("scenarios", help="list bundled scenarios and controllers")
     p.add_argument("--show", metavar="NAME", help="print a scenario fully resolved (TOML)")

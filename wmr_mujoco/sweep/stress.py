@@ -34,6 +34,7 @@ from wmr_mujoco.config import ScenarioError, from_table, load, parse_set
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
 from wmr_mujoco.names import STRESS_DURATION_S as DURATION_S
 from wmr_mujoco.names import STRESS_MAX_ERROR_M as MAX_ERROR_M
+from wmr_mujoco.names import STRESS_REFINE_STEPS as REFINE_STEPS
 from wmr_mujoco.outputs import write_json, write_text
 from wmr_mujoco.sweep import (
     EXIT_FAILED,
@@ -154,12 +155,6 @@ def release_time(duration: float) -> float:
     the error while it is carried and the last 10 s after the release; at half the run in
     runs of 20 s or less."""
     return max(duration - WINDOW_S, duration / 2)
-
-
-REFINE_STEPS = 3
-"""Bisection steps between the last grade that holds and the first that fails: the break
-is then located within 1/8 of the grid step (for whole-number severities, to the nearest
-whole number on a geometric scale)."""
 
 
 EFFECTS: dict[str, Effect] = {
@@ -357,12 +352,13 @@ def validate(options: StressOptions) -> list[tuple[Effect, BatchOptions]]:
     :class:`ScenarioError` for bad input, said of the options the user gave (``--effects``,
     ``--controllers``, ``--set``), not of the batches made of them."""
     plans = [(EFFECTS[name], batch_options(options, EFFECTS[name])) for name in options.effects]
-    total = sum(len(e.severities) * len(options.controllers) for e, _ in plans)
+    total = sum((len(e.severities) + REFINE_STEPS) * len(options.controllers) for e, _ in plans)
     if total > options.max_runs:
         limit = too_many(options.max_runs, "a stress run")
         raise ScenarioError(
-            f"a stress run of {total:,} runs ({len(plans)} effects x "
-            f"{len(options.controllers)} controllers x their severities), more than {limit}"
+            f"a stress run of up to {total:,} runs ({len(plans)} effects x "
+            f"{len(options.controllers)} controllers x their severities and "
+            f"{REFINE_STEPS} bisection runs), more than {limit}"
         )
     load(str(options.scenario), options.sets)  # the user's scenario and --set, alone first
     user = [parse_set(item)[0] for item in options.sets]

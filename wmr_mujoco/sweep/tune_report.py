@@ -53,6 +53,7 @@ from wmr_mujoco.sweep.report import export_csv
 from wmr_mujoco.sweep.space import TERMS, plant_label
 from wmr_mujoco.sweep.store import ResultStore
 from wmr_mujoco.sweep.study import Study, TrialResult
+from wmr_mujoco.sweep.tune_holdout import holdout_objective_text, holdout_text, plant_objectives
 
 #: The estimate target of a bundled study (claim 2's "supported" rule, on every plant).
 TARGET = "gain within 10 % of 1 and lag under 0.1 rad on every plant of the set, no divergence"
@@ -458,6 +459,10 @@ def write_report(
         "scenario_values": own,
         "robust_set": {k: _val_json(v) for k, v in sets.items()},
         "holdout": {k: _val_json(v) for k, v in held.items()},
+        "holdout_objective": {
+            k: [x if math.isfinite(x) else None for x in plant_objectives(study, v)]
+            for k, v in held.items()
+        },
         "target": TARGET,
         "target_met": meets_target(sets["tuned"]),
         "divergences": divergences(study, trials, rows),
@@ -612,7 +617,9 @@ def _markdown(
         add("")
         add(_plant_table(held["scenario"], held["tuned"]))
         add("")
-        add(_holdout_text(held["tuned"], held["scenario"]))
+        add(holdout_text(held["tuned"], held["scenario"]))
+        add("")
+        add(holdout_objective_text(study, held["tuned"], held["scenario"]))
     else:
         add(
             "No held-out set was given (`--holdout KEY=VALUES`): the tuned gains are judged "
@@ -797,33 +804,4 @@ def _divergence_text(study: Study, d: Mapping[str, Any]) -> str:
         )
         + "."
     )
-    return text
-
-
-def _holdout_text(tuned: Validation, own: Validation) -> str:
-    n = len(tuned.plants)
-    div = tuned.diverged()
-    good = [
-        i
-        for i, e in enumerate(tuned.estimate)
-        if e is not None
-        and max(e["relative_error_rms"]) < 0.1
-        and max(abs(g - 1) for g in e["gain"]) < 0.1
-        and max(abs(p) for p in e["lag_rad"]) < 0.1
-    ]
-    text = (
-        f"With the tuned gains the estimate meets claim 2's supported rule on {len(good)} of "
-        f"{n} held-out plants"
-        + (
-            f" and diverges on {len(div)} ("
-            + ", ".join(plant_label(tuned.plants[i]) for i in div)
-            + ")"
-            if div
-            else ", with no divergence"
-        )
-        + f"; with the scenario's gains it diverges on {len(own.diverged())}."
-    )
-    bad = [plant_label(tuned.plants[i]) for i in range(n) if i not in good and i not in div]
-    if bad:
-        text += " It falls short on: " + ", ".join(bad) + "."
     return text

@@ -64,7 +64,8 @@ def _tune(out: Path, trials: int, sets: list[str]) -> dict[str, Any]:
         study=DEFAULT_STUDY,
     )
     outcome = run_tune(options)
-    report = json.loads((out / "report.json").read_text("utf-8"))
+    path = out / "report.json"  # written when a trial is feasible
+    report = json.loads(path.read_text("utf-8")) if path.is_file() else {"holdout": {}}
     infeasible: dict[str, int] = {}
     for t in outcome.trials:
         if t.infeasible:
@@ -100,6 +101,8 @@ def _tune(out: Path, trials: int, sets: list[str]) -> dict[str, Any]:
 
 
 def _held_table(held: dict[str, Any]) -> list[str]:
+    if not held:
+        return ["No feasible trial: no gains to validate on the held-out plants."]
     lines = [
         "| plant | paper's gains | tuned gains | objective, paper's / tuned | "
         "chattering (N m/step), paper's / tuned |",

@@ -18,7 +18,7 @@ It writes ``SOFT_START.md`` and ``soft_start.json`` in ``--out``: the breakdown 
 by side, and per study the feasible trials, why the infeasible ones failed, the held-out
 divergences of the paper's and the tuned gains with why, their objective on each held-out
 plant and their chattering under velocity noise. The full run is long (hundreds of 60 s
-runs); docs/robustness.md#soft-start states the reduced configuration it quotes.
+runs); docs/physics.md#soft-start states the reduced configuration it quotes.
 """
 
 from __future__ import annotations

@@ -165,7 +165,8 @@ def test_the_payload_effect_starts_from_no_payload_and_releases_within_the_run(t
         tables = [json.loads(r[0]) for r in db.execute("SELECT payload FROM runs ORDER BY idx")]
     db.close()
     assert tables[0] == {"mass": 0.0}  # the mildest: no payload, and no release of it
-    assert all(t["release"] == pytest.approx(5.0) for t in tables[1:])  # 5/6 of 6 s
+    # 10 s before the end of a long run; at half a run of 20 s or less
+    assert all(t["release"] == pytest.approx(3.0) for t in tables[1:])
     cells = json.loads((out / "stress.json").read_text())["effects"]["payload"]["runs"]["asmc"]
     assert [c["severity"] for c in cells] == [0.0, 10.0, 20.0, 40.0, 60.0, 80.0]
     assert all(c["status"] != "missing" for c in cells)

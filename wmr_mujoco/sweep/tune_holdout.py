@@ -1,22 +1,21 @@
 """The held-out part of a study's report: how both sets of gains fare on the plants the
-optimiser never saw, the study's objective plant by plant, the chattering under noise."""
+optimiser never saw, the study's objective plant by plant, the chattering under noise.
+Each function takes the report's validations (``tune_report.Validation``: plants,
+summaries, estimates) as they are, without importing that module."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from wmr_mujoco.analysis.report import fmt_value as _f
 from wmr_mujoco.sweep.space import TERMS, plant_label, term_of
 from wmr_mujoco.sweep.store import flatten_summary
 from wmr_mujoco.sweep.study import Study
 
-if TYPE_CHECKING:
-    from wmr_mujoco.sweep.tune_report import Validation
 
-
-def plant_objectives(study: Study, v: Validation) -> list[float]:
+def plant_objectives(study: Study, v: Any) -> list[float]:
     """The study's first objective on each plant of ``v`` alone (its terms on that plant's
     run; ``inf`` where the run diverged, NaN where a term was not measured)."""
     out = []
@@ -39,7 +38,7 @@ def _chatter(summary: Mapping[str, Any]) -> float:
     return max(c) if isinstance(c, list) and c else math.nan
 
 
-def holdout_objective_text(study: Study, tuned: Validation, own: Validation) -> str:
+def holdout_objective_text(study: Study, tuned: Any, own: Any) -> str:
     """The objective plant by plant, and the chattering under sensor noise, of both gains."""
     mine, theirs = plant_objectives(study, tuned), plant_objectives(study, own)
     better = [i for i, (a, b) in enumerate(zip(mine, theirs, strict=True)) if a < b]
@@ -67,7 +66,7 @@ def holdout_objective_text(study: Study, tuned: Validation, own: Validation) -> 
     return text
 
 
-def holdout_text(tuned: Validation, own: Validation) -> str:
+def holdout_text(tuned: Any, own: Any) -> str:
     n = len(tuned.plants)
     div = tuned.diverged()
     good = [

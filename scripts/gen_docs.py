@@ -8,7 +8,8 @@ options is kept by hand.
 
 What each page is made from:
 
-- docs/reference/keys.md: the scenario schema (``wmr_mujoco.config.schema.SCHEMA``), the
+- docs/reference/keys.md: the scenario keys' declarations (``wmr_mujoco.keys.param`` on the
+  dataclasses, gathered in ``wmr_mujoco.config.schema.SCHEMA``), the
   reference paths' constructors and the disturbance kinds (:func:`key_declarations`);
 - docs/reference/signals.md: the signal table ``wmr_mujoco.signals.SIGNALS``;
 - docs/reference/metrics.md: the keys of ``summary.json``, as a real (short, analytic) run
@@ -16,7 +17,8 @@ What each page is made from:
 - docs/reference/scenarios.md: the bundled scenarios (``wmr_mujoco/scenarios/*.toml``) and
   the built-in controllers;
 - docs/reference/cli.md, and the block of README.md between its ``commands`` marks: the
-  ``wmr`` argument parser (``wmr_mujoco.cli.build_parser``), walked.
+  ``wmr`` argument parser (``wmr_mujoco.cli.build_parser``), walked, and the exit codes
+  (``wmr_mujoco.exit_codes.MEANINGS``).
 
 Each reading of a declaration is one small function, so that a change of the declarations
 changes one function here. ``tests/unit/test_docs_pages.py`` runs this script into a
@@ -104,15 +106,13 @@ class Key(NamedTuple):
 
 
 def key_declarations() -> list[Key]:
-    """Every fixed scenario key, read from the schema: name, default, checked range, doc."""
-    from wmr_mujoco.config.schema import SCHEMA, Interval, flat_keys
+    """Every fixed scenario key, read from its declaration (``wmr_mujoco.keys.param``, gathered
+    into the schema): name, default, checked range, doc."""
+    from wmr_mujoco.config.schema import SCHEMA
+    from wmr_mujoco.keys import Interval, flat_keys
 
     def checked(check: Any) -> str:
-        if not isinstance(check, Interval):
-            return ""
-        lo = None if check.lo is None else f"{'>' if check.lo_open else '>='} {check.lo:g}"
-        hi = None if check.hi is None else f"<= {check.hi:g}"
-        return ", ".join(x for x in (lo, hi) if x) or "finite"
+        return check.phrase() if isinstance(check, Interval) else ""
 
     return [Key(k, f.default, checked(f.check), f.doc) for k, f in flat_keys(SCHEMA).items()]
 
@@ -426,7 +426,7 @@ def command_declarations() -> tuple[argparse.ArgumentParser, Commands]:
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    helps = {a.dest: a.help or "" for a in sub._choices_actions}
+    helps = {a.dest: (a.help or "").replace("%%", "%") for a in sub._choices_actions}
     return parser, {name: (helps.get(name, ""), p) for name, p in sub.choices.items()}
 
 
@@ -493,12 +493,20 @@ def cli_page() -> str:
             ("argument", "default", "meaning"),
             ((_argument(a), _default(a), a.help or "") for a in _actions(p)),
         )
+    from wmr_mujoco.exit_codes import MEANINGS
+
+    body += section(
+        "Exit codes",
+        "One handler ends every command, so scripts can trust the code (`wmr_mujoco.exit_codes`):",
+        ("code", "meaning"),
+        ((str(code), meaning) for code, meaning in MEANINGS.items()),
+    )
     intro = (
         f"{parser.description} Every command and option of `wmr`, read from its argument "
         "parser; `wmr COMMAND --help` prints the same. `--set KEY=VALUE` means the same "
         "wherever it appears: a dotted scenario key ([keys.md](keys.md)) and a TOML value, "
-        "applied on top of the scenario file before validation. The exit codes are in the "
-        "[README](../../README.md#exit-codes) and explained in "
+        "applied on top of the scenario file before validation. The exit codes are "
+        "[below](#exit-codes) and explained in "
         "[interfaces.md](../interfaces.md#exit-codes-and-failures)."
     )
     return page("Command line", intro, body)

@@ -216,9 +216,10 @@ def test_the_cli_writes_the_report(tmp_path: Path) -> None:
 
 
 def test_the_help_gives_the_code_s_defaults() -> None:
+    from wmr_mujoco.cli.commands import REGISTRY
     from wmr_mujoco.cli.parser import build_parser
 
-    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    sub = next(a for a in build_parser(REGISTRY)._actions if a.dest == "command")
     text = " ".join(sub.choices["stress"].format_help().split())  # type: ignore[attr-defined]
     assert f"simulated s per run (default {DURATION_S:g})" in text
     assert DURATION_S == 60.0 and f"(default {StressOptions().max_error:g})" in text

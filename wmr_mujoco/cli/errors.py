@@ -1,8 +1,6 @@
-"""Exit codes of ``wmr`` and the exception for bad input."""
+"""The exception for bad input (the exit codes: :mod:`wmr_mujoco.exit_codes`)."""
 
 from __future__ import annotations
-
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 class UserError(Exception):

@@ -1,15 +1,6 @@
 """The one top-level handler of ``wmr``: runs a command and maps every ending to an exit code.
 
-=====  ===================================================================================
-code   meaning
-=====  ===================================================================================
-0      success
-1      a run diverged (``wmr batch``: the batch completed with ``error`` runs)
-2      bad input, or an output that cannot be written: one line naming the key, file or
-       folder, and why
-3      internal error: one line, and the path of a file holding the traceback
-130    interrupted (Ctrl-C, SIGTERM, SIGHUP): what was written so far is kept
-=====  ===================================================================================
+The codes and their meanings are :data:`wmr_mujoco.exit_codes.MEANINGS`.
 
 Nothing else prints a traceback: every exception ends here.
 """
@@ -35,15 +26,9 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
-from wmr_mujoco.cli.commands import COMMANDS, EARLY, IMPORTS
-from wmr_mujoco.cli.errors import (
-    EXIT_BAD_INPUT,
-    EXIT_INTERNAL,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    UserError,
-)
-from wmr_mujoco.cli.parser import build_parser
+from wmr_mujoco.cli.commands import COMMANDS, REGISTRY, build_parser
+from wmr_mujoco.cli.errors import UserError
+from wmr_mujoco.exit_codes import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
 from wmr_mujoco.interrupts import (
     HELD,
     begin_process,
@@ -231,9 +216,10 @@ def _command(argv: list[str], on_stop: Callable[[int, Any], None], name: list[st
         # What the command starts early (a helper process) starts before them, light.
         with ExitStack() as early:
             with deferred_interrupts():
-                start = EARLY.get(args.command)
+                command = next(c for c in REGISTRY if c.name == args.command)
+                start = command.early
                 args.early = early.enter_context(start(args)) if start is not None else None
-                for module in ("mujoco", *IMPORTS[args.command]):
+                for module in ("mujoco", *command.imports):
                     importlib.import_module(module)
             return COMMANDS[args.command](args)
     except KeyboardInterrupt:

@@ -3,7 +3,8 @@
 A command is declared once, as a :class:`Command` of ``wmr_mujoco.cli.commands.REGISTRY``:
 its name, help, arguments (one function here), the function that runs it and the modules it
 imports. :func:`build_parser` makes the parser of such declarations; this module imports
-nothing of the package, so that ``wmr --help`` stays quick.
+nothing of the package but the plain constants of ``wmr_mujoco.names`` (the defaults its
+help states), so that ``wmr --help`` stays quick.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from collections.abc import Callable, Iterable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
+
+from wmr_mujoco.names import STRESS_DURATION_S, STRESS_MAX_ERROR_M, STRESS_REFINE_STEPS
 
 
 @dataclass(frozen=True)
@@ -279,19 +282,29 @@ def stress_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controllers", default=None, metavar="NAME,...", help="default: every built-in one"
     )
-    p.add_argument("--duration", type=float, default=None, help="simulated s per run (default 30)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help=f"simulated s per run (default {STRESS_DURATION_S:g})",
+    )
     p.add_argument(
         "--max-error",
         type=float,
         default=None,
         metavar="M",
-        help="tracking error (m, last 10 s RMS) beyond which a controller breaks (default 0.1)",
+        help="tracking error (m, RMS over each window of the effect's) beyond which a controller "
+        f"breaks (default {STRESS_MAX_ERROR_M:g})",
     )
     _add_set(p)
     _add_executors(p)
     p.add_argument("--out", default=None, help="output folder (default: a new one under stress/)")
     p.add_argument("--resume", action="store_true", help="complete the stress run in --out")
-    _add_max_runs(p, "a stress run (effects x controllers x severities)")
+    _add_max_runs(
+        p,
+        "a stress run (effects x controllers x severities and "
+        f"{STRESS_REFINE_STEPS} bisection runs)",
+    )
 
 
 def scenarios_arguments(p: argparse.ArgumentParser) -> None:

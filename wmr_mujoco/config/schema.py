@@ -148,6 +148,12 @@ class ReferenceSpec:
     phi0: float | str = param(
         "auto", heading, "initial reference heading: auto, periodic, tangent or a number (rad)"
     )
+    soft_start: float = param(
+        0.0,
+        number(0.0, hi=600.0),
+        "soft start (s): the reference robot starts from rest and reaches its speed over "
+        "this time, on the same path (eq. 4 kept exact); 0 = none, up to 600",
+    )
     options: dict[str, Any] = field(default_factory=dict)
 
 

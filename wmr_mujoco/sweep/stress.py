@@ -22,22 +22,29 @@ The report (:func:`write_report`) reads the batches' stores:
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from wmr_mujoco.config import ScenarioError, from_table, load, parse_set
 from wmr_mujoco.control import BUILTIN_CONTROLLERS
-from wmr_mujoco.outputs import save_figure, write_json, write_text
-from wmr_mujoco.sim.summary import RANK, MetricSpec, showing
-from wmr_mujoco.sweep import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BatchOptions, run_batch
+from wmr_mujoco.names import STRESS_DURATION_S as DURATION_S
+from wmr_mujoco.names import STRESS_MAX_ERROR_M as MAX_ERROR_M
+from wmr_mujoco.names import STRESS_REFINE_STEPS as REFINE_STEPS
+from wmr_mujoco.outputs import write_json, write_text
+from wmr_mujoco.sweep import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    BatchOptions,
+    failure,
+    run_batch,
+    stress_figures,
+)
 from wmr_mujoco.sweep.plan import (
     MAX_RUNS,
     get_dotted,
@@ -51,14 +58,15 @@ from wmr_mujoco.sweep.store import ResultStore
 CONTROLLERS: tuple[str, ...] = tuple(BUILTIN_CONTROLLERS)
 """The controllers stressed: every built-in one."""
 
-MAX_ERROR_M = 0.1
-"""Tracking error (m, RMS over the last 10 s) beyond which a controller counts as broken
-(case i on the flat floor: 0.037 m with the paper's controller)."""
-
-DURATION_S = 60.0
-"""Simulated time of each run, the paper's: the tracking error has settled by the last 10 s,
-which is when the ice patch is crossed (x = 10-11.5 m, t = 49-57 s) and the payload
-released (t = 50 s)."""
+WINDOW_S = 10.0
+"""Length (s) of the windows of the metrics that judge a run."""
+LAST10S = "position_error_rms_last10s_m"
+BEFORE_LAST10S = "position_error_rms_before_last10s_m"
+WINDOWS: dict[str, str] = {
+    LAST10S: "last 10 s",
+    BEFORE_LAST10S: "the 10 s before the last 10 s",
+}
+"""The windows a stress run judges its runs over: summary metric -> the window in words."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,9 @@ class Effect:
         payload: the effect is a payload of ``key`` kg, placed and released as
             :meth:`vary` says: the batch varies the whole ``payload`` table, so that the
             mildest severity is no payload at all (a release of no payload is refused).
+        windows: the summary metrics (position error RMS over a window) that judge a run
+            against ``max_error``, the worst counting: windows in which the effect acts.
+        integer: the severities are whole numbers (refined between them geometrically).
     """
 
     name: str
@@ -84,19 +95,38 @@ class Effect:
     label: str
     sets: tuple[str, ...] = ()
     payload: bool = False
+    windows: tuple[str, ...] = (LAST10S,)
+    integer: bool = False
 
-    def vary(self, duration: float) -> str:
-        """The batch's ``--vary`` item for runs of ``duration`` (s)."""
+    def vary(self, duration: float, values: Sequence[Any] | None = None) -> str:
+        """The batch's ``--vary`` item for runs of ``duration`` (s), over ``values`` (the
+        severities by default)."""
+        values = self.severities if values is None else values
         if not self.payload:
-            return f"{self.key}={_values(self.severities)}"
+            return f"{self.key}={_values(values)}"
         tables = [
             f"{{mass = {m!r}, position = [{PAYLOAD_X!r}, 0.0], "
-            f"release = {RELEASE_AT * duration!r}}}"
+            f"release = {release_time(duration)!r}}}"
             if m > 0
             else f"{{mass = {m!r}}}"
-            for m in self.severities
+            for m in values
         ]
         return f"payload={','.join(tables)}"
+
+    def midpoint(self, a: Any, b: Any) -> Any:
+        """The severity halfway between ``a`` and ``b``: geometric (rounded) for whole
+        numbers above 0, else arithmetic."""
+        if self.integer:
+            if a > 0 and b > 0:
+                return round(math.sqrt(a * b))
+            return round((a + b) / 2)
+        return (float(a) + float(b)) / 2
+
+    def rank(self, severity: Any) -> float:
+        """How severe ``severity`` is, growing with the severity (whichever way the key
+        goes)."""
+        first, last = self.severities[0], self.severities[-1]
+        return float(severity) if last >= first else -float(severity)
 
     def severity(self, row: Mapping[str, Any]) -> Any:
         """The severity of a stored run (``None`` if not one of this effect's)."""
@@ -117,9 +147,14 @@ class Effect:
 
 PAYLOAD_X = -0.3
 """Where the payload effect places its payload: 0.3 m behind the axle (m)."""
-RELEASE_AT = 5.0 / 6.0
-"""When the payload effect releases its payload, as a fraction of the run: t = 50 s of the
-paper's 60 s, before the last 10 s that the tracking error is measured over."""
+
+
+def release_time(duration: float) -> float:
+    """When the payload effect releases its payload in a run of ``duration`` s: 10 s before
+    the end (50 s of the paper's 60 s), so that the window before the last 10 s measures
+    the error while it is carried and the last 10 s after the release; at half the run in
+    runs of 20 s or less."""
+    return max(duration - WINDOW_S, duration / 2)
 
 
 EFFECTS: dict[str, Effect] = {
@@ -149,8 +184,9 @@ EFFECTS: dict[str, Effect] = {
             "payload.mass",
             (0.0, 10.0, 20.0, 40.0, 60.0, 80.0),
             "kg",
-            "payload welded 0.3 m behind the axle, released at 5/6 of the run (50 s of 60 s)",
+            "payload welded 0.3 m behind the axle, released 10 s before the end (50 s of 60 s)",
             payload=True,
+            windows=(BEFORE_LAST10S, LAST10S),
         ),
         Effect(
             "motor",
@@ -166,17 +202,18 @@ EFFECTS: dict[str, Effect] = {
             (0, 65536, 16384, 4096, 1024, 256),
             "counts",
             "wheel encoder counts per revolution (0: exact velocity)",
+            integer=True,
         ),
     )
 }
 """The effects and their severities, mildest first."""
 
-METRICS: tuple[MetricSpec, ...] = showing("stress")
-"""The summary metrics of the heat maps and of ``stress.json``'s cells (those that show in
-``stress``, :mod:`wmr_mujoco.sim.summary`); pairs take the larger wheel's value."""
-
-TRACKING = RANK
-"""The tracking error of the tables and of the break criterion (``max_error``)."""
+METRICS: tuple[tuple[str, str, str], ...] = (
+    ("position_error_rms_last10s_m", "tracking error, last 10 s RMS", "m"),
+    ("torque_peak_Nm", "peak torque (larger wheel)", "N m"),
+    ("chattering_index", "chattering index (larger wheel)", "N m/step"),
+)
+"""(summary metric, label, unit) of the heat maps; pairs take the larger wheel's value."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -241,107 +278,13 @@ class StressOptions:
 
 
 @dataclass(frozen=True)
-class Cell:
-    """One run of the report: a controller at a severity.
-
-    Attributes:
-        severity: the effect's value.
-        status: ``ok``, ``diverged``, ``error``, or ``missing`` (not recorded yet).
-        values: each of :data:`METRICS` by name (the larger wheel's of a pair; NaN where
-            the run has none).
-        divergence_reason: why it diverged.
-        duration_s: the simulated time it ran (s).
-    """
-
-    severity: Any
-    status: str
-    values: Mapping[str, float] = field(default_factory=dict)
-    divergence_reason: str | None = None
-    duration_s: float | None = None
-
-    @property
-    def tracking(self) -> float:
-        """Its tracking error (:data:`TRACKING`), NaN where missing."""
-        return self.values.get(TRACKING.name, math.nan)
-
-    def as_json(self) -> dict[str, object]:
-        if self.status == "missing":
-            return {"severity": self.severity, "status": self.status}
-        return {
-            "severity": self.severity,
-            "status": self.status,
-            **self.values,
-            "divergence_reason": self.divergence_reason,
-            "duration_s": self.duration_s,
-        }
-
-
-@dataclass(frozen=True)
-class Breakdown:
-    """The first severity at which a controller breaks (``None``: it holds, or a run is
-    missing) and how (``diverged at T s``, ``error > X m``, ``holds``, ``missing``)."""
-
-    severity: Any
-    how: str
-
-
-@dataclass(frozen=True)
-class EffectReport:
-    """One effect's part of the report: what it grades, each controller's runs in severity
-    order and their breakdown; ``replaces``: what of the scenario's own it replaced."""
-
-    key: str
-    label: str
-    unit: str
-    severities: tuple[Any, ...]
-    sets: tuple[str, ...]
-    runs: Mapping[str, tuple[Cell, ...]]
-    breakdown: Mapping[str, Breakdown]
-    replaces: str | None = None
-
-    def as_json(self) -> dict[str, object]:
-        out: dict[str, object] = {
-            "key": self.key,
-            "label": self.label,
-            "unit": self.unit,
-            "severities": list(self.severities),
-            "sets": list(self.sets),
-            "runs": {c: [cell.as_json() for cell in line] for c, line in self.runs.items()},
-            "breakdown": {c: dataclasses.asdict(b) for c, b in self.breakdown.items()},
-        }
-        if self.replaces is not None:
-            out["replaces"] = self.replaces
-        return out
-
-
-@dataclass(frozen=True)
-class StressReport:
-    """The report of a stress run (``stress.json`` is :meth:`as_json`)."""
-
-    scenario: str
-    duration_s: float
-    max_error_m: float
-    controllers: tuple[str, ...]
-    effects: Mapping[str, EffectReport]
-
-    def as_json(self) -> dict[str, object]:
-        return {
-            "scenario": self.scenario,
-            "duration_s": self.duration_s,
-            "max_error_m": self.max_error_m,
-            "controllers": list(self.controllers),
-            "effects": {n: e.as_json() for n, e in self.effects.items()},
-        }
-
-
-@dataclass(frozen=True)
 class StressOutcome:
     """What :func:`run_stress` did: the exit code, the folder, the files and the report."""
 
     exit_code: int
     out: Path
     files: tuple[Path, ...]
-    report: StressReport
+    report: dict[str, Any]
 
 
 def _values(values: Sequence[Any]) -> str:
@@ -390,6 +333,11 @@ def run_stress(
         code = max(code, outcome.exit_code)
         if outcome.exit_code == EXIT_INTERRUPTED:
             break
+    if code != EXIT_INTERRUPTED:
+        for effect, _ in plans:
+            code = max(code, refine(options, effect, batch))
+            if code == EXIT_INTERRUPTED:
+                break
     report = collect(options)
     files = write_report(report, options.out)
     if options.echo:
@@ -404,12 +352,13 @@ def validate(options: StressOptions) -> list[tuple[Effect, BatchOptions]]:
     :class:`ScenarioError` for bad input, said of the options the user gave (``--effects``,
     ``--controllers``, ``--set``), not of the batches made of them."""
     plans = [(EFFECTS[name], batch_options(options, EFFECTS[name])) for name in options.effects]
-    total = sum(len(e.severities) * len(options.controllers) for e, _ in plans)
+    total = sum((len(e.severities) + REFINE_STEPS) * len(options.controllers) for e, _ in plans)
     if total > options.max_runs:
         limit = too_many(options.max_runs, "a stress run")
         raise ScenarioError(
-            f"a stress run of {total:,} runs ({len(plans)} effects x "
-            f"{len(options.controllers)} controllers x their severities), more than {limit}"
+            f"a stress run of up to {total:,} runs ({len(plans)} effects x "
+            f"{len(options.controllers)} controllers x their severities and "
+            f"{REFINE_STEPS} bisection runs), more than {limit}"
         )
     load(str(options.scenario), options.sets)  # the user's scenario and --set, alone first
     user = [parse_set(item)[0] for item in options.sets]
@@ -462,21 +411,141 @@ def _toml(value: Any) -> str:
 
 
 # --------------------------------------------------------------------------- the report
-def collect(options: StressOptions) -> StressReport:
+def _scalar(row: Mapping[str, Any], metric: str) -> float:
+    """A metric of a stored run: the larger wheel's for a pair; NaN where missing."""
+    cols = [row.get(metric), row.get(f"{metric}_right"), row.get(f"{metric}_left")]
+    vals = [float(v) for v in cols if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    return max(vals) if vals else math.nan
+
+
+def _rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    store = ResultStore.open(path)
+    try:
+        return store.rows()
+    finally:
+        store.close()
+
+
+def _refine_dir(options: StressOptions, effect: Effect, ctrl: str, step: int) -> Path:
+    return options.out / effect.name / "refine" / f"{ctrl}-{step}"
+
+
+def _refined_rows(options: StressOptions, effect: Effect, ctrl: str) -> list[dict[str, Any]]:
+    """The runs of ``ctrl``'s bisection so far, in step order (their batches set the
+    controller rather than vary it: the rows are given its column)."""
+    out = []
+    for step in range(1, REFINE_STEPS + 1):
+        rows = _rows(_refine_dir(options, effect, ctrl, step) / "results.sqlite")
+        out += [{**r, "controller.type": ctrl} for r in rows]
+    return out
+
+
+def failure_of(row: Mapping[str, Any], effect: Effect, max_error: float) -> failure.Failure | None:
+    """Why a run of ``effect`` breaks (:func:`~wmr_mujoco.sweep.failure.why_failed` over the
+    effect's windows), or None."""
+    return failure.why_failed(row, max_error=max_error, error_metrics=effect.windows)
+
+
+def bracket(
+    effect: Effect, rows: Sequence[Mapping[str, Any]], ctrl: str, max_error: float
+) -> tuple[Any, Any] | None:
+    """The last severity at which ``ctrl`` holds below the first at which it breaks, over
+    ``rows`` (grid and refinement runs); None if it holds throughout or breaks at once."""
+    seen = [
+        (effect.rank(sev), sev, failure_of(r, effect, max_error) is not None)
+        for r in rows
+        if r.get("controller.type") == ctrl and (sev := effect.severity(r)) is not None
+    ]
+    broken = [rank for rank, _, b in seen if b]
+    if not broken:
+        return None
+    first = min(broken)
+    holds = [(rank, sev) for rank, sev, b in seen if not b and rank < first]
+    if not holds:
+        return None
+    return max(holds)[1], next(sev for rank, sev, b in seen if b and rank == first)
+
+
+def refine(
+    options: StressOptions, effect: Effect, batch: Callable[[BatchOptions], Any] = run_batch
+) -> int:
+    """Bisect, for each controller, between the last grade that holds and the first that
+    breaks, :data:`REFINE_STEPS` times: one run per controller and step, each a batch of its
+    own in ``<effect>/refine/<controller>-<step>`` (``--resume`` finds them). The worst exit
+    code of those batches."""
+    code = EXIT_OK
+    grid = _rows(options.out / effect.name / "results.sqlite")
+    for ctrl in options.controllers:
+        for step in range(1, REFINE_STEPS + 1):
+            pair = bracket(effect, grid + _refined_rows(options, effect, ctrl), ctrl,
+                           options.max_error)  # fmt: skip
+            if pair is None:
+                break
+            mid = effect.midpoint(*pair)
+            if mid in pair:  # whole numbers: as fine as they go
+                break
+            out = _refine_dir(options, effect, ctrl, step)
+            base = batch_options(options, effect)
+            opts = BatchOptions(
+                scenario=base.scenario,
+                vary=[effect.vary(options.duration, [mid])],
+                sets=[*base.sets, f"controller.type={ctrl}"],
+                workers=options.workers,
+                scheduler=options.scheduler,
+                out=out,
+                resume=(out / "results.sqlite").is_file(),
+                plots=False,
+                progress=False,
+                echo=False,
+                max_runs=options.max_runs,
+            )
+            if options.echo:
+                print(
+                    f"wmr stress: {effect.name}: {ctrl} holds at {pair[0]:g}, breaks at "
+                    f"{pair[1]:g}; running {mid:g}",
+                    file=sys.stderr,
+                )
+            outcome = batch(opts)
+            code = max(code, outcome.exit_code)
+            if outcome.exit_code == EXIT_INTERRUPTED:
+                return code
+    return code
+
+
+def _refined(
+    options: StressOptions, effect: Effect, grid: Sequence[Mapping[str, Any]], ctrl: str
+) -> dict[str, Any] | None:
+    """Where the bisection located ``ctrl``'s break: the severities between which it lies,
+    how it breaks there, the runs it took."""
+    extra = _refined_rows(options, effect, ctrl)
+    pair = bracket(effect, [*grid, *extra], ctrl, options.max_error)
+    if pair is None:
+        return None
+    row = next(
+        r
+        for r in [*grid, *extra]
+        if r.get("controller.type") == ctrl and effect.severity(r) == pair[1]
+    )
+    why = failure_of(row, effect, options.max_error)
+    return {
+        "holds": pair[0],
+        "breaks": pair[1],
+        "resolution": abs(float(pair[1]) - float(pair[0])),
+        "kind": why.kind if why else None,
+        "why": why.text if why else None,
+        "runs": len(extra),
+    }
+
+
+def collect(options: StressOptions) -> dict[str, Any]:
     """The stress report from the effects' stores (what they hold so far)."""
-    effects: dict[str, EffectReport] = {}
-    notes = replaced(options)
+    effects: dict[str, Any] = {}
     for name in options.effects:
         effect = EFFECTS[name]
-        path = options.out / name / "results.sqlite"
-        rows: list[dict[str, Any]] = []
-        if path.is_file():
-            store = ResultStore.open(path)
-            try:
-                rows = store.rows()
-            finally:
-                store.close()
-        cells: dict[str, tuple[Cell, ...]] = {}
+        rows = _rows(options.out / name / "results.sqlite")
+        cells: dict[str, list[dict[str, Any]]] = {}
         for ctrl in options.controllers:
             line = []
             for sev in effect.severities:
@@ -486,120 +555,159 @@ def collect(options: StressOptions) -> StressReport:
                     if r.get("controller.type") == ctrl and effect.severity(r) == sev
                 ]
                 if not match:
-                    line.append(Cell(sev, "missing"))
+                    line.append({"severity": sev, "status": "missing"})
                     continue
                 r = match[0]
-                values = {m.name: _larger(r, m) for m in METRICS}
-                line.append(Cell(sev, r["status"], values, r.get("divergence_reason"),
-                                 r.get("duration_s")))  # fmt: skip
-            cells[ctrl] = tuple(line)
-        effects[name] = EffectReport(
-            effect.key,
-            effect.label,
-            effect.unit,
-            tuple(effect.severities),
-            tuple(effect.sets),
-            cells,
-            {c: _breakdown(cells[c], options.max_error) for c in cells},
-            notes.get(name),
-        )
-    return StressReport(str(options.scenario), options.duration, options.max_error,
-                        tuple(options.controllers), effects)  # fmt: skip
+                cell: dict[str, Any] = {"severity": sev, "status": r["status"]}
+                for metric in (*effect.windows, *(m for m, _, _ in METRICS)):
+                    cell[metric] = _scalar(r, metric)
+                cell["divergence_reason"] = r.get("divergence_reason")
+                cell["duration_s"] = r.get("duration_s")
+                why = failure_of(r, effect, options.max_error)
+                cell["broken"] = why.kind if why else None
+                cell["why"] = why.text if why else None
+                line.append(cell)
+            cells[ctrl] = line
+        effects[name] = {
+            "key": effect.key,
+            "label": effect.label,
+            "unit": effect.unit,
+            "severities": list(effect.severities),
+            "sets": list(effect.sets),
+            "windows": {w: WINDOWS[w] for w in effect.windows},
+            "runs": cells,
+            "breakdown": {c: _breakdown(cells[c]) for c in cells},
+            "refined": {c: _refined(options, effect, rows, c) for c in cells},
+        }
+    for name, note in replaced(options).items():
+        effects[name]["replaces"] = note
+    return {
+        "scenario": str(options.scenario),
+        "duration_s": options.duration,
+        "max_error_m": options.max_error,
+        "refine_steps": REFINE_STEPS,
+        "controllers": list(options.controllers),
+        "effects": effects,
+    }
 
 
-def _larger(row: Mapping[str, Any], metric: MetricSpec) -> float:
-    """A metric of a stored run: the larger of its components; NaN where missing."""
-    vals = [row.get(c) for c in metric.columns]
-    held = [float(v) for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    return max(held) if held else math.nan
-
-
-def _broken(cell: Cell, max_error: float) -> str | None:
-    """Why a run counts as broken (``diverged``, ``error``), or None."""
-    if cell.status in ("diverged", "error"):
-        return cell.status
-    if cell.status == "ok" and not cell.tracking <= max_error:  # NaN counts as broken too
-        return "error"
-    return None
-
-
-def _breakdown(line: Sequence[Cell], max_error: float) -> Breakdown:
-    """The first severity at which the controller breaks, and how."""
+def _breakdown(line: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The first severity at which the controller breaks, the kind and why."""
     for cell in line:
-        if cell.status == "missing":
-            return Breakdown(None, "missing")
-        how = _broken(cell, max_error)
-        if how == "diverged":
-            at = cell.duration_s
-            when = f" at {at:.3g} s" if isinstance(at, (int, float)) else ""
-            return Breakdown(cell.severity, f"diverged{when}")
-        if how is not None:
-            return Breakdown(cell.severity, f"error > {max_error:g} m")
-    return Breakdown(None, "holds")
+        if cell["status"] == "missing":
+            return {"severity": None, "how": "missing", "why": None}
+        if cell.get("broken") is not None:
+            return {"severity": cell["severity"], "how": cell["broken"], "why": cell["why"]}
+    return {"severity": None, "how": "holds", "why": None}
 
 
-def _cell_text(cell: Cell) -> str:
-    if cell.status == "diverged":
-        at = cell.duration_s
-        return f"div {at:.3g} s" if isinstance(at, (int, float)) else "div"
-    if cell.status != "ok":
-        return cell.status
-    return f"{cell.tracking * 1e3:.3g}"
+_SHORT = {"start-up wheel spin": "spin", "diverged": "div", "failed": "failed"}
 
 
-def breakdown_table(report: StressReport) -> str:
+def _cell_text(cell: Mapping[str, Any], windows: Sequence[str]) -> str:
+    kind = cell.get("broken")
+    if cell["status"] != "ok":
+        if kind not in _SHORT:
+            return str(cell["status"])
+        at = cell.get("duration_s")
+        return _SHORT[kind] + (f" {at:.3g} s" if isinstance(at, (int, float)) else "")
+    text = " / ".join(f"{cell[w] * 1e3:.3g}" if math.isfinite(cell[w]) else "-" for w in windows)
+    return text + (" (motor limit)" if kind == "motor limit" else "")
+
+
+def breakdown_table(report: Mapping[str, Any]) -> str:
     """The breakdown table as Markdown: controllers by effects, the first severity at which
     each breaks."""
-    effects = report.effects
+    effects = report["effects"]
     head = (
         "| controller | "
-        + " | ".join(f"{n} ({e.unit})" if e.unit else n for n, e in effects.items())
+        + " | ".join(f"{n} ({e['unit']})" if e["unit"] else n for n, e in effects.items())
         + " |"
     )
     lines = [head, "|" + "---|" * (len(effects) + 1)]
-    for ctrl in report.controllers:
+    for ctrl in report["controllers"]:
         cells = []
         for e in effects.values():
-            b = e.breakdown[ctrl]
-            cells.append(b.how if b.severity is None else f"{b.severity:g} ({b.how})")
+            b = e["breakdown"][ctrl]
+            fine = e.get("refined", {}).get(ctrl)
+            if b["severity"] is None:
+                cells.append(b["how"])
+            elif fine is not None:
+                cells.append(f"{fine['holds']:.4g} to {fine['breaks']:.4g} ({fine['kind']})")
+            else:
+                cells.append(f"{b['severity']:g} ({b['how']})")
         lines.append(f"| `{ctrl}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def markdown(report: StressReport) -> str:
+def why_list(report: Mapping[str, Any]) -> list[str]:
+    """One line per controller and effect that breaks: where, and why (the run at the first
+    severity found to break)."""
+    out = []
+    for name, e in report["effects"].items():
+        for ctrl in report["controllers"]:
+            b, fine = e["breakdown"][ctrl], e.get("refined", {}).get(ctrl)
+            if b["severity"] is None:
+                continue
+            if fine is not None:
+                where = (
+                    f"holds at {fine['holds']:.4g}, breaks at {fine['breaks']:.4g} "
+                    f"({fine['runs']} bisection runs)"
+                )
+                why = fine["why"]
+            else:
+                where, why = f"breaks at {b['severity']:g}, the mildest grade", b["why"]
+            out.append(f"- {name}, `{ctrl}`: {where}: {why}")
+    return out
+
+
+def markdown(report: Mapping[str, Any]) -> str:
     """``STRESS.md``: what was run, the breakdown table, a table per effect."""
     out = [
         "# Where each controller breaks",
         "",
-        f"Scenario `{report.scenario}`, {report.duration_s:g} s per run; a controller "
+        f"Scenario `{report['scenario']}`, {report['duration_s']:g} s per run; a controller "
         f"breaks where its run diverges or its tracking error (RMS of the position error over "
-        f"the last 10 s) exceeds {report.max_error_m:g} m. Severities grow to the right. "
-        "A run that diverges in its first seconds fails during the start-up, when the paper's "
-        "torques spin the wheels (docs/physics.md#spin-up): there the outcome can change "
-        "from one severity to the next without a trend.",
+        f"each window of the effect's, the worst counting) exceeds {report['max_error_m']:g} m. "
+        "Severities grow to the right. Why a run breaks: `start-up wheel spin` (it diverged "
+        "after a wheel spun in the first seconds, the paper's initial error met with a step "
+        "of the reference speed: docs/physics.md#spin-up; `reference.soft_start` removes it, "
+        "and there the outcome can change from one severity to the next without a trend), "
+        "`diverged` (any other divergence, with the bound it crossed), `motor limit` (beyond "
+        "the error bound with a motor at its current limit), `error bound`.",
         "",
-        "## First severity at which each controller breaks",
+        "## Where each controller breaks",
+        "",
+        "Between the last grade that holds and the first that breaks, "
+        f"{report.get('refine_steps', 0)} bisection steps (one run each) locate the break; "
+        "the table gives the severities between which it lies, and how it breaks there.",
         "",
         breakdown_table(report),
         "",
+        *why_list(report),
+        "",
     ]
-    for name, e in report.effects.items():
-        sev = e.severities
-        unit = f" ({e.unit})" if e.unit else ""
+    for name, e in report["effects"].items():
+        sev = e["severities"]
+        unit = f" ({e['unit']})" if e["unit"] else ""
         out += [
-            f"## {name}: {e.label}",
+            f"## {name}: {e['label']}",
             "",
-            f"`{e.key}`{unit}"
-            + (f"; also set: {', '.join(f'`{s}`' for s in e.sets)}" if e.sets else ""),
+            f"`{e['key']}`{unit}"
+            + (f"; also set: {', '.join(f'`{s}`' for s in e['sets'])}" if e["sets"] else ""),
             "",
-            *([f"Note: {e.replaces}.", ""] if e.replaces else []),
-            "Tracking error, last 10 s RMS (mm); `div T s`: diverged at T s.",
+            *([f"Note: {e['replaces']}.", ""] if e.get("replaces") else []),
+            "Tracking error, RMS over "
+            + " / ".join(f"{w} (`{m}`)" for m, w in e.get("windows", WINDOWS).items())
+            + " (mm); `div T s`: diverged at T s; `spin T s`: diverged at T s after start-up "
+            "wheel spin.",
             "",
             "| controller | " + " | ".join(f"{v:g}" for v in sev) + " |",
             "|" + "---|" * (len(sev) + 1),
         ]
-        for ctrl, line in e.runs.items():
-            out.append(f"| `{ctrl}` | " + " | ".join(_cell_text(c) for c in line) + " |")
+        for ctrl, line in e["runs"].items():
+            windows = list(e.get("windows", [LAST10S]))
+            out.append(f"| `{ctrl}` | " + " | ".join(_cell_text(c, windows) for c in line) + " |")
         out.append("")
     out += ["Heat maps: " + ", ".join(f"`{f}`" for f in figure_names()), ""]
     return "\n".join(out)
@@ -607,90 +715,20 @@ def markdown(report: StressReport) -> str:
 
 def figure_names() -> list[str]:
     """The report's figure files."""
-    return [f"stress_{m.name}.png" for m in METRICS] + ["stress_outcome.png"]
+    return [f"stress_{m}.png" for m, _, _ in METRICS] + ["stress_outcome.png"]
 
 
-def write_report(report: StressReport, out: Path) -> list[Path]:
+def write_report(report: dict[str, Any], out: Path) -> list[Path]:
     """``STRESS.md``, ``stress.json`` and the heat maps into ``out``; the paths."""
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "STRESS.md", markdown(report))
-    write_json(out / "stress.json", report.as_json())
+    write_json(out / "stress.json", report)
     files = [out / "STRESS.md", out / "stress.json"]
-    for metric in METRICS:
-        label = f"{metric.label}, larger wheel" if metric.components else metric.label
-        unit = f" ({metric.unit})" if metric.unit and metric.unit != "1" else ""
-        files.append(_heatmaps(report, out / f"stress_{metric.name}.png", metric.name,
-                               f"{label}{unit}"))  # fmt: skip
-    files.append(_heatmaps(report, out / "stress_outcome.png", None, "outcome"))
+    for metric, label, unit in METRICS:
+        path = out / f"stress_{metric}.png"
+        files.append(stress_figures.heatmaps(report, path, metric, f"{label} ({unit})"))
+    files.append(stress_figures.heatmaps(report, out / "stress_outcome.png", None, "outcome"))
     return files
-
-
-def _heatmaps(report: StressReport, path: Path, metric: str | None, label: str) -> Path:
-    """One heat map per effect, controllers by severity: ``metric`` on a log scale, or
-    (``None``) the outcome of each run."""
-    from matplotlib.colors import ListedColormap, LogNorm
-    from matplotlib.figure import Figure
-
-    effects = report.effects
-    ctrls = report.controllers
-    n = len(effects)
-    cols = min(3, n)
-    rows = math.ceil(n / cols)
-    fig = Figure(figsize=(4.6 * cols, 2.0 + 0.45 * len(ctrls) * rows), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
-    values = (
-        [
-            c.values.get(metric, math.nan)
-            for e in effects.values()
-            for line in e.runs.values()
-            for c in line
-            if c.status == "ok"
-        ]
-        if metric
-        else []
-    )
-    finite = [v for v in values if math.isfinite(v) and v > 0]
-    norm = (
-        LogNorm(min(finite), max(finite)) if len(finite) > 1 and min(finite) < max(finite) else None
-    )
-    outcome_map = ListedColormap(["tab:green", "tab:orange", "tab:red", "lightgrey"])
-    image = None
-    for ax, (name, e) in zip(axes, effects.items(), strict=False):
-        grid = np.full((len(ctrls), len(e.severities)), np.nan)
-        for i, ctrl in enumerate(ctrls):
-            for j, cell in enumerate(e.runs[ctrl]):
-                if metric is None:
-                    how = (
-                        _broken(cell, report.max_error_m) if cell.status != "missing" else "missing"
-                    )
-                    grid[i, j] = {None: 0, "error": 1, "diverged": 2, "missing": 3}[how]
-                    text = ["ok", "err", "div", "-"][int(grid[i, j])]
-                elif cell.status == "ok":
-                    grid[i, j] = cell.values[metric]
-                    text = f"{cell.values[metric]:.2g}"
-                else:
-                    text = "div" if cell.status == "diverged" else cell.status[:4]
-                ax.text(j, i, text, ha="center", va="center", fontsize=7)
-        if metric is None:
-            ax.imshow(grid, cmap=outcome_map, vmin=-0.5, vmax=3.5, aspect="auto")
-        else:
-            image = ax.imshow(grid, cmap="viridis", norm=norm, aspect="auto")
-        ax.set_xticks(range(len(e.severities)), [f"{v:g}" for v in e.severities], fontsize=7)
-        ax.set_yticks(range(len(ctrls)), ctrls, fontsize=7)
-        unit = f" ({e.unit})" if e.unit else ""
-        ax.set_title(f"{name}: {e.key}{unit}", fontsize=8)
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    if image is not None:
-        fig.colorbar(image, ax=list(axes[:n]), label=label, shrink=0.8)
-    what = "green ok, orange error beyond" if metric is None else label
-    fig.suptitle(
-        f"{report.scenario}: {what}"
-        + (f" {report.max_error_m:g} m, red diverged" if metric is None else "")
-        + "; severity grows to the right",
-        fontsize=9,
-    )
-    return save_figure(fig, path, dpi=100)
 
 
 __all__ = [
@@ -699,18 +737,18 @@ __all__ = [
     "EFFECTS",
     "MAX_ERROR_M",
     "METRICS",
-    "Breakdown",
-    "Cell",
     "Effect",
-    "EffectReport",
     "StressOptions",
     "StressOutcome",
-    "StressReport",
     "batch_options",
+    "bracket",
     "breakdown_table",
     "collect",
+    "failure_of",
     "markdown",
+    "refine",
     "run_stress",
     "validate",
+    "why_list",
     "write_report",
 ]

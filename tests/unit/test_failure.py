@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from wmr_mujoco.sweep.failure import SPIN_S, START_UP_S, why_failed
+from wmr_mujoco.sweep.failure import SPIN_HORIZON_S, SPIN_S, START_UP_S, why_failed
 
 
 def test_a_divergence_after_start_up_wheel_spin_says_so() -> None:
@@ -21,13 +21,17 @@ def test_a_divergence_after_start_up_wheel_spin_says_so() -> None:
     assert (
         "1.26 s in the first 2 s" in why.text and "diverged at 1.28 s: position error" in why.text
     )
-    # later in the run, only the start-up window's own metric says it
-    late = {**row, "duration_s": 40.0}
-    assert why_failed(late).kind == "diverged"  # type: ignore[union-attr]
-    spun = {**late, "start_up_slip_time_s_right": 0.5, "start_up_slip_time_s_left": 0.0}
+    # within the horizon, only the start-up window's own metric says it
+    soon = {**row, "duration_s": SPIN_HORIZON_S}
+    assert why_failed(soon).kind == "diverged"  # type: ignore[union-attr]
+    spun = {**soon, "start_up_slip_time_s_right": 0.5, "start_up_slip_time_s_left": 0.0}
     assert why_failed(spun).kind == "start-up wheel spin"  # type: ignore[union-attr]
-    gripped = {**late, "start_up_slip_time_s_right": SPIN_S / 2, "start_up_slip_time_s_left": 0.0}
+    gripped = {**soon, "start_up_slip_time_s_right": SPIN_S / 2, "start_up_slip_time_s_left": 0.0}
     assert why_failed(gripped).kind == "diverged"  # type: ignore[union-attr]
+    # a divergence later in the run is the tracking's, whatever the start did
+    late = why_failed({**spun, "duration_s": 40.0})
+    assert late is not None and late.kind == "diverged"
+    assert late.text.endswith("(the start spun a wheel 0.5 s too)"), late.text
     assert START_UP_S == 2.0
 
 

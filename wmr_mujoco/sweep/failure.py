@@ -2,11 +2,13 @@
 
 A stress cell or a tune trial that fails says why (:func:`why_failed`):
 
-- ``start-up wheel spin``: the run diverged and its wheels spun while it started (the
-  summary's ``start_up_slip_time_s``, the time a wheel's ``|slip ratio|`` exceeds 0.1 in the
-  first 2 s, at least :data:`SPIN_S` on a wheel): the paper's initial error met with a step of
-  the reference speed asks for a torque beyond the grip, a failure of the start, not of the
-  tracking (``reference.soft_start`` removes it);
+- ``start-up wheel spin``: the run diverged within :data:`SPIN_HORIZON_S` and its wheels spun
+  while it started (the summary's ``start_up_slip_time_s``, the time a wheel's ``|slip
+  ratio|`` exceeds 0.1 in the first 2 s, at least :data:`SPIN_S` on a wheel): the paper's
+  initial error met with a step of the reference speed asks for a torque beyond the grip, a
+  failure of the start, not of the tracking (``reference.soft_start`` removes it). A later
+  divergence is the tracking's (an ice patch reached at 49 s), and its line says the start
+  spun too;
 - ``diverged``: any other divergence, with the run's own reason (the bound it crossed) and
   the time;
 - ``motor limit``: the run ended, beyond the error bound, with a motor at its driver's current
@@ -34,6 +36,10 @@ START_UP_S = 2.0
 SPIN_S = 0.05
 """Time (s) a wheel must slip during the start-up for a divergence to count as start-up
 wheel spin: 50 control steps of 1 ms; a wheel that grips slips not at all (below 1e-3)."""
+
+SPIN_HORIZON_S = 5.0
+"""A divergence later than this (s) is not the start's: the start-up's torque spike is over
+within 0.2 s, and the runs it breaks diverge within about 1.3 s."""
 
 AT_LIMIT = 1.0 - 1e-6
 """A motor's peak current at or above this fraction of its limit counts as at the limit."""
@@ -97,13 +103,14 @@ def why_failed(
         when = f" at {at:.3g} s" if math.isfinite(at) else ""
         reason = row.get("divergence_reason") or "no reason recorded"
         spin = start_up_slip(row)
-        if spin >= SPIN_S:
+        if spin >= SPIN_S and not at > SPIN_HORIZON_S:
             return Failure(
                 "start-up wheel spin",
                 f"start-up wheel spin (a wheel slipped {spin:.3g} s in the first "
                 f"{START_UP_S:g} s), diverged{when}: {reason}",
             )
-        return Failure("diverged", f"diverged{when}: {reason}")
+        also = f" (the start spun a wheel {spin:.3g} s too)" if spin >= SPIN_S else ""
+        return Failure("diverged", f"diverged{when}: {reason}{also}")
     if max_error is None:
         return None
     errors = [(metric(row, m), m) for m in error_metrics]
@@ -122,6 +129,7 @@ def why_failed(
 
 
 __all__ = [
+    "SPIN_HORIZON_S",
     "SPIN_S",
     "START_UP_S",
     "Failure",

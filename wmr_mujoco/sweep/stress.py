@@ -36,6 +36,7 @@ from wmr_mujoco.names import STRESS_DURATION_S as DURATION_S
 from wmr_mujoco.names import STRESS_MAX_ERROR_M as MAX_ERROR_M
 from wmr_mujoco.names import STRESS_REFINE_STEPS as REFINE_STEPS
 from wmr_mujoco.outputs import write_json, write_text
+from wmr_mujoco.sim.summary import showing, worst_of
 from wmr_mujoco.sweep import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
@@ -208,12 +209,12 @@ EFFECTS: dict[str, Effect] = {
 }
 """The effects and their severities, mildest first."""
 
-METRICS: tuple[tuple[str, str, str], ...] = (
-    ("position_error_rms_last10s_m", "tracking error, last 10 s RMS", "m"),
-    ("torque_peak_Nm", "peak torque (larger wheel)", "N m"),
-    ("chattering_index", "chattering index (larger wheel)", "N m/step"),
-)
-"""(summary metric, label, unit) of the heat maps; pairs take the larger wheel's value."""
+STRESS_METRICS = showing("stress")
+"""The summary metrics of the cells and the heat maps: those declared to show in ``stress``
+(:mod:`wmr_mujoco.sim.summary`), each the largest of its components (:func:`worst_of`)."""
+
+METRICS: tuple[tuple[str, str, str], ...] = tuple((m.name, m.label, m.unit) for m in STRESS_METRICS)
+"""(summary metric, label, unit) of :data:`STRESS_METRICS`."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -559,8 +560,10 @@ def collect(options: StressOptions) -> dict[str, Any]:
                     continue
                 r = match[0]
                 cell: dict[str, Any] = {"severity": sev, "status": r["status"]}
-                for metric in (*effect.windows, *(m for m, _, _ in METRICS)):
+                for metric in effect.windows:
                     cell[metric] = _scalar(r, metric)
+                for spec in STRESS_METRICS:
+                    cell[spec.name] = worst_of(r, spec)
                 cell["divergence_reason"] = r.get("divergence_reason")
                 cell["duration_s"] = r.get("duration_s")
                 why = failure_of(r, effect, options.max_error)

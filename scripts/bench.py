@@ -64,6 +64,7 @@ import mujoco
 import numpy as np
 from bench_population import (
     COMMAND_ENV,
+    NO_PHYSICS_PRELUDE,
     plugin_against_builtin,
     population_in_process,
     tune_rate,
@@ -135,26 +136,9 @@ def closed_loop(duration: float, *, plant: str, log: bool, compiled: bool = True
         return (total - setup) / len(outcome.result)
 
 
-_NO_PHYSICS = """
-import sys, statistics
-import numba
-from numba import types as nbtypes
-from wmr_mujoco import config, runner
-from wmr_mujoco.sim import kernel
-
-@numba.cfunc(nbtypes.void(nbtypes.intp, nbtypes.intp))
-def no_step(model, data):
-    pass
-
-class NoStep(nbtypes.WrapperAddressProtocol):
-    def __wrapper_address__(self):
-        return no_step.address
-    def signature(self):
-        return nbtypes.void(nbtypes.intp, nbtypes.intp)
-
-# This process only: the compiled loop calls a C function that does nothing where it calls
-# MuJoCo's mj_step (the same loop, from the same cache: the step is an argument).
-kernel.mj_step_function = lambda: NoStep()
+_NO_PHYSICS = (
+    NO_PHYSICS_PRELUDE
+    + """
 scn = config.load("paper-disturbance", [f"sim.duration={sys.argv[1]}"])
 runner.run(scn, compiled=True)
 walls = []
@@ -163,6 +147,7 @@ for _ in range(int(sys.argv[2])):
     walls.append(out.result.wall_time_s / len(out.result))
 print(statistics.median(walls))
 """
+)
 
 
 def loop_without_physics(duration: float, reps: int) -> float:

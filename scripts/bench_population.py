@@ -28,6 +28,29 @@ ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = ROOT / "docs" / "examples" / "compiled_plugin"
 
 
+NO_PHYSICS_PRELUDE = """import sys, statistics
+import numba
+from numba import types as nbtypes
+from wmr_mujoco import config, runner
+from wmr_mujoco.sim import kernel
+
+@numba.cfunc(nbtypes.void(nbtypes.intp, nbtypes.intp))
+def no_step(model, data):
+    pass
+
+class NoStep(nbtypes.WrapperAddressProtocol):
+    def __wrapper_address__(self):
+        return no_step.address
+    def signature(self):
+        return nbtypes.void(nbtypes.intp, nbtypes.intp)
+
+# This process only: the compiled loop calls a C function that does nothing where it calls
+# MuJoCo's mj_step (the same loop, from the same cache: the step is an argument).
+kernel.mj_step_function = lambda: NoStep()
+"""
+"""The start of a program whose compiled step loop calls a C function that does nothing
+where it calls MuJoCo's ``mj_step``: bench row (b1) and ``scripts/loop_callgrind.py``."""
+
 COMMAND_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 """The environment of the fresh processes: ``PYTHONDONTWRITEBYTECODE`` dropped, so that a
 command imports the package from cached bytecode as a user's installed copy does, instead

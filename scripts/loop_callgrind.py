@@ -28,25 +28,12 @@ import tempfile
 import time
 from pathlib import Path
 
-_CHILD = """
-import os, sys, time
-import numba
-from numba import types as nbtypes
-from wmr_mujoco import config, runner
-from wmr_mujoco.sim import kernel
+from bench_population import NO_PHYSICS_PRELUDE
 
-@numba.cfunc(nbtypes.void(nbtypes.intp, nbtypes.intp))
-def no_step(model, data):
-    pass
-
-class NoStep(nbtypes.WrapperAddressProtocol):
-    def __wrapper_address__(self):
-        return no_step.address
-    def signature(self):
-        return nbtypes.void(nbtypes.intp, nbtypes.intp)
-
-step = NoStep()
-kernel.mj_step_function = lambda: step
+_CHILD = (
+    NO_PHYSICS_PRELUDE
+    + """
+import os, time
 scn = config.load("paper-disturbance", [f"sim.duration={float(sys.argv[1]) / 1000}"])
 runner.run(scn, compiled=True, log=False, progress=False)
 if sys.argv[2] == "warm":
@@ -58,6 +45,7 @@ while not os.path.exists(flags + ".go"):
 out = runner.run(scn, compiled=True, log=False, progress=False)
 open(flags + ".done", "w").write(str(len(out.result)))
 """
+)
 
 
 def functions(path: Path) -> tuple[collections.Counter[str], collections.Counter[str]]:

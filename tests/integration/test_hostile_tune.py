@@ -253,7 +253,7 @@ def test_an_infeasible_trial_says_why(tmp_path: Path, capsys: pytest.CaptureFixt
     for r in rows:
         assert r["feasible"] == "0"
         assert r["infeasible"].startswith(
-            "diverged on 2 of 2 plants; plant 0 (m_c=15): position error "
+            "diverged on 2 of 2 plants; plant 0 (m_c=15): diverged at 0.001 s: position error "
         ), r["infeasible"]
         assert "exceeds sim.max_position_error = 1e-06 m" in r["infeasible"]
     study = optuna.load_study(study_name="wmr-tune", storage=f"sqlite:///{out / 'study.db'}")

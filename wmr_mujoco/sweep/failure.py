@@ -97,7 +97,7 @@ def why_failed(
     """
     status = row.get("status", "diverged" if row.get("diverged") else "ok")
     if status == "error":
-        return Failure("failed", f"failed: {row.get('error') or 'no message'}")
+        return Failure("failed", str(row.get("error") or "failed, with no message"))
     if status == "diverged" or row.get("diverged"):
         at = _number(row.get("duration_s"))
         when = f" at {at:.3g} s" if math.isfinite(at) else ""

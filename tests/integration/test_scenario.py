@@ -1,4 +1,4 @@
-"""Scenario files and `wmr run` (issue 4): parsing, overrides, bundled scenarios, bad input."""
+"""Scenario files and `wmr run`: parsing, overrides, bundled scenarios, bad input."""
 
 from __future__ import annotations
 
@@ -106,7 +106,7 @@ def test_resolved_toml_round_trips():
         (["robot=3"], "robot: expected a table"),
         (["robot.I_w=0.01"], "robot.I_w: a rigid wheel needs I_w <= 2 I_m"),
         (["robot.m_c=[1,"], "cannot parse value"),
-        # Section-level values (issue 13): a scalar where a table is expected.
+        # Section-level values: a scalar where a table is expected.
         (["reference=5"], "reference: expected a table (section), got 5"),
         (['reference="abc"'], "reference: expected a table (section)"),
         (["reference=false"], "reference: expected a table (section), got False"),

@@ -67,6 +67,7 @@ from bench_population import (
     NO_PHYSICS_PRELUDE,
     plugin_against_builtin,
     population_in_process,
+    rollout_rate,
     tune_rate,
 )
 
@@ -310,25 +311,12 @@ def _setup_time(scn: Any, plant: str, compiled: bool | None) -> float:
 
 def native_rollout(nbatch: int, nstep: int, nthread: int, xml: str | None = None) -> float:
     """Native open-loop robot-steps per second with mujoco.rollout on ``nthread`` threads,
-    on ``xml`` (default: models/scene.xml)."""
-    from mujoco import rollout
-
+    on ``xml`` (default: models/scene.xml): :func:`bench_population.rollout_rate`."""
     if xml is None:
         model = mujoco.MjModel.from_xml_path(str(SCENE))
     else:
         model = mujoco.MjModel.from_xml_string(xml)
-    datas = [mujoco.MjData(model) for _ in range(nthread)]
-    size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state0 = np.zeros((nbatch, size))
-    for i in range(nbatch):
-        mujoco.mj_getState(model, datas[0], state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    control = np.full((nbatch, nstep, model.nu), 1.0)
-    rollout.rollout(model, datas, state0, control[:, :10], persistent_pool=True)  # warm-up
-    t0 = time.perf_counter()
-    rollout.rollout(model, datas, state0, control, persistent_pool=True)
-    wall = time.perf_counter() - t0
-    rollout.shutdown_persistent_pool()
-    return nbatch * nstep / wall
+    return rollout_rate(model, nbatch, nstep, nthread)
 
 
 BATCH_SCENARIO = "paper-uncertain"

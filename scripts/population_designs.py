@@ -38,6 +38,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from bench_population import rollout_rate  # the same reference as the bench's
 
 
 def _library() -> ctypes.CDLL:
@@ -49,23 +50,6 @@ def model_xml() -> str:
     from wmr_mujoco import config, runner
 
     return runner.build(config.load("paper-uncertain")).model_xml
-
-
-def rollout_rate(model: Any, robots: int, nstep: int, threads: int) -> float:
-    from mujoco import rollout
-
-    datas = [mujoco.MjData(model) for _ in range(threads)]
-    size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state0 = np.zeros((robots, size))
-    for i in range(robots):
-        mujoco.mj_getState(model, datas[0], state0[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    control = np.full((robots, nstep, model.nu), 1.0)
-    with rollout.Rollout(nthread=threads) as r:
-        r.rollout(model, datas, state0[:2], control[:2, :10])
-        t0 = time.perf_counter()
-        r.rollout(model, datas, state0, control)
-        wall = time.perf_counter() - t0
-    return robots * nstep / wall
 
 
 def _pointer() -> Any:

@@ -52,41 +52,18 @@ RUN = ["run", "paper-nominal", "--set", "sim.duration=0.5", "--no-plots"]
 
 
 @pytest.mark.parametrize(
-    ("plugin", "step", "why"),
-    [
-        ("raises", FAIL_AT, "compute() raised RuntimeError: the plugin broke"),
-        ("none", FAIL_AT, "compute() returned None, not a ControlOutput"),
-        ("scalar", FAIL_AT, "compute() returned a float 3.0, not a ControlOutput"),
-        ("string", FAIL_AT, "compute() returned a str 'tau', not a ControlOutput"),
-        ("three", FAIL_AT, "tau has 3 entries, not 2"),
-        ("nan_tau", FAIL_AT, "tau is not finite: (nan, 0.0)"),
-        ("nan_error", FAIL_AT, "e is not finite: (nan, 0.0, 0.0)"),
-        ("exits", FAIL_AT, "compute() called sys.exit(0)"),
-        ("bad_reset", 0, "reset() raised RuntimeError: no reset today"),
-    ],
-)
-def test_a_plugin_failing_mid_run_ends_it_as_failed_keeping_the_steps_before(
-    plugin: str, step: int, why: str, plugin_env: dict[str, str], tmp_path: Path
-):
-    out = tmp_path / "run"
-    proc = wmr(plugin_env, *RUN, "--set", f"controller.type={plugin}", "--out", str(out))
-    assert proc.returncode == 1, proc.stderr
-    assert "Traceback" not in proc.stderr + proc.stdout
-    (line,) = proc.stderr.strip().splitlines()
-    head = f"controller plugin {plugin!r} failed at control step {step} (t = {step * 1e-3:.6g} s)"
-    assert line.startswith(f"wmr run: {head}: {why}"), line
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["diverged"] is True and summary["interrupted"] is False
-    assert summary["plugin_failure"].startswith(f"{head}: {why}")
-    assert summary["duration_s"] == pytest.approx(step * 1e-3)
-    assert step_messages(out / "run.mcap") == step  # the log is whole and indexed
-    assert "FAILED: controller plugin" in proc.stdout
-
-
-@pytest.mark.parametrize(
     ("plugin", "duration", "step", "why"),
     [
-        # 0.5 s steps interpreted (a short run), 7 s compiled: the same line either way
+        ("raises", 0.5, FAIL_AT, "compute() raised RuntimeError: the plugin broke"),
+        ("none", 0.5, FAIL_AT, "compute() returned None, not a ControlOutput"),
+        ("scalar", 0.5, FAIL_AT, "compute() returned a float 3.0, not a ControlOutput"),
+        ("string", 0.5, FAIL_AT, "compute() returned a str 'tau', not a ControlOutput"),
+        ("three", 0.5, FAIL_AT, "tau has 3 entries, not 2"),
+        ("nan_tau", 0.5, FAIL_AT, "tau is not finite: (nan, 0.0)"),
+        ("nan_error", 0.5, FAIL_AT, "e is not finite: (nan, 0.0, 0.0)"),
+        ("exits", 0.5, FAIL_AT, "compute() called sys.exit(0)"),
+        ("bad_reset", 0.5, 0, "reset() raised RuntimeError: no reset today"),
+        # compiled plugins: 0.5 s steps interpreted (a short run), 7 s compiled, one line
         ("c_raises", 0.5, FAIL_AT, BROKE),
         ("c_raises", 7.0, FAIL_AT, BROKE),
         ("c_three", 7.0, 0, "its step function's output: tau has 3 entries, not 2"),
@@ -95,7 +72,7 @@ def test_a_plugin_failing_mid_run_ends_it_as_failed_keeping_the_steps_before(
                              "(UnsupportedBytecodeError: Use of unsupported opcode (IMPORT_NAME)"),
     ],
 )  # fmt: skip
-def test_a_compiled_plugin_failing_ends_its_run_as_failed_naming_it_and_the_step(
+def test_a_plugin_failing_mid_run_ends_it_as_failed_keeping_the_steps_before(
     plugin: str,
     duration: float,
     step: int,
@@ -112,9 +89,11 @@ def test_a_compiled_plugin_failing_ends_its_run_as_failed_naming_it_and_the_step
     head = f"controller plugin {plugin!r} failed at control step {step} (t = {step * 1e-3:.6g} s)"
     assert line.startswith(f"wmr run: {head}: {why}"), line
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["diverged"] is True and summary["plugin_failure"].startswith(head)
+    assert summary["diverged"] is True and summary["interrupted"] is False
+    assert summary["plugin_failure"].startswith(f"{head}: {why}")
     assert summary["duration_s"] == pytest.approx(step * 1e-3)
-    assert step_messages(out / "run.mcap") == step  # the steps before it, logged
+    assert step_messages(out / "run.mcap") == step  # the log is whole and indexed
+    assert "FAILED: controller plugin" in proc.stdout
 
 
 @pytest.mark.parametrize(

@@ -210,6 +210,12 @@ def install_hostile_plugin(src: Path, target: Path) -> Path:
     )
     eps = "\n".join(f'{n} = "wmr_hostile_plugin:{n}"' for n in (*names, *COMPILED))
     (src / "pyproject.toml").write_text(PYPROJECT.format(entry_points=eps))
+    return pip_install(src, target)
+
+
+def pip_install(src: Path, target: Path) -> Path:
+    """Install the distribution in ``src`` with pip into ``target`` (a folder to put on
+    ``PYTHONPATH``), as a user would install a plugin; ``target``."""
     cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
            str(target), str(src)]  # fmt: skip
     subprocess.run(cmd, check=True, capture_output=True, timeout=300)

@@ -14,6 +14,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from hostile_helpers import pip_install
 
 PLUGIN = '''
 """A proportional baseline: the built-in kinematic loop and a plain P torque law."""
@@ -76,10 +77,7 @@ def plugin_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     src = tmp_path_factory.mktemp("plugin_src")
     (src / "pyproject.toml").write_text(PYPROJECT)
     (src / "wmr_tiny_plugin.py").write_text(textwrap.dedent(PLUGIN))
-    target = tmp_path_factory.mktemp("plugin_site")
-    cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
-           str(target), str(src)]  # fmt: skip
-    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    target = pip_install(src, tmp_path_factory.mktemp("plugin_site"))
     assert list(target.glob("wmr_tiny_plugin-*.dist-info"))
     return target
 
@@ -145,10 +143,7 @@ print(len(rows[0]), float(np.abs(rows[0][:, 30]).max()))
 @pytest.fixture(scope="module")
 def compiled_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The documented compiled plugin (``docs/examples/compiled_plugin``), pip-installed."""
-    target = tmp_path_factory.mktemp("compiled_site")
-    cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
-           str(target), str(EXAMPLE)]  # fmt: skip
-    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    target = pip_install(EXAMPLE, tmp_path_factory.mktemp("compiled_site"))
     assert list(target.glob("wmr_pd_plugin-*.dist-info"))
     return target
 
